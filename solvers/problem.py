@@ -1,0 +1,328 @@
+"""The deviation problem and its result (SPEC §6), shared by every solver.
+
+A :class:`DeviationProblem` holds the robot position ``c``, its velocity ``v_rob``, the goal
+``g``, the horizon ``t_h`` and convex :class:`Zone` objects. Reachable targets lie on the circle
+``p(phi) = c + R(phi) v_rob t_h`` of radius ``r = |v_rob| t_h``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPoint, Polygon
+
+__all__ = [
+    "CometOptError", "ProblemError", "SolverError", "SolverNotFound",
+    "Zone", "DeviationProblem", "DeviationResult", "MODES", "wrap_angle",
+]
+
+MODES = ("free", "avoid", "fallback", "infeasible")
+
+
+class CometOptError(Exception):
+    """Base class of the library's own errors."""
+
+
+class ProblemError(CometOptError, ValueError):
+    """The problem is malformed; the message names the offending field."""
+
+
+class SolverError(CometOptError):
+    """A backend failed in a way that cannot be reported as a result status."""
+
+
+class SolverNotFound(CometOptError, KeyError):
+    """The requested solver is unknown or its backend is not installed."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable.
+        return str(self.args[0]) if self.args else ""
+
+
+def wrap_angle(a):
+    """Wrap angles to (-pi, pi] (SPEC §1). Works on floats and arrays."""
+    w = np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
+    w = np.where(w == -np.pi, np.pi, w)
+    return float(w) if np.ndim(w) == 0 else w
+
+
+@dataclass(frozen=True)
+class Zone:
+    """A closed convex freezing zone: the convex hull of ``polygon``'s points.
+
+    Parameters
+    ----------
+    polygon : array_like, shape (k, 2)
+        Points in any order; the convex hull is used (SPEC §6 JSON contract).
+    cohesion : float or None
+        ``C_tot`` of the zone's group; ``None`` marks an individual's zone, which is never a
+        fallback candidate.
+
+    The hull is stored counter-clockwise in ``vertices``; ``A`` (unit outward normals) and ``b``
+    describe it as ``{z : A z <= b}``, its interior as ``A z < b``. A hull with no area (a
+    point or a segment) has ``has_interior == False`` and blocks nothing (SPEC §6).
+    """
+
+    polygon: np.ndarray
+    cohesion: float | None = None
+    vertices: np.ndarray = field(init=False, repr=False)
+    A: np.ndarray = field(init=False, repr=False)
+    b: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        try:
+            pts = np.asarray(self.polygon, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ProblemError("polygon: expected a list of [x, y] points") from exc
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 1:
+            raise ProblemError("polygon: expected at least one [x, y] point")
+        if not np.all(np.isfinite(pts)):
+            raise ProblemError("polygon: coordinates must be finite")
+        if self.cohesion is not None:
+            c = self.cohesion
+            if isinstance(c, bool) or not isinstance(c, (int, float, np.floating)) or \
+                    not math.isfinite(c):
+                raise ProblemError("cohesion: must be a finite number or null")
+            object.__setattr__(self, "cohesion", float(c))
+        pts.setflags(write=False)
+        object.__setattr__(self, "polygon", pts)
+        hull = MultiPoint([tuple(p) for p in pts]).convex_hull
+        if isinstance(hull, Polygon) and hull.area > 0.0:
+            hull = shapely.geometry.polygon.orient(hull, sign=1.0)
+            v = np.asarray(hull.exterior.coords, dtype=float)[:-1]
+            e = np.roll(v, -1, axis=0) - v
+            n = np.stack([e[:, 1], -e[:, 0]], axis=1)
+            n /= np.linalg.norm(n, axis=1, keepdims=True)
+            b = np.einsum("ij,ij->i", n, v)
+        else:
+            v = np.asarray(hull.coords if hull.geom_type != "Point" else [hull.coords[0]],
+                           dtype=float).reshape(-1, 2)
+            n = np.zeros((0, 2))
+            b = np.zeros(0)
+        for arr in (v, n, b):
+            arr.setflags(write=False)
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "A", n)
+        object.__setattr__(self, "b", b)
+
+    @property
+    def has_interior(self) -> bool:
+        return self.A.shape[0] >= 3
+
+    @cached_property
+    def shape(self):
+        """The zone as a shapely geometry (Polygon, LineString or Point)."""
+        return MultiPoint([tuple(p) for p in self.vertices]).convex_hull
+
+    def to_json(self) -> dict[str, Any]:
+        return {"polygon": self.vertices.tolist(), "cohesion": self.cohesion}
+
+
+def _vec2(value, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"{name}: expected [x, y]") from exc
+    if arr.shape != (2,):
+        raise ProblemError(f"{name}: expected [x, y]")
+    if not np.all(np.isfinite(arr)):
+        raise ProblemError(f"{name}: values must be finite")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class DeviationProblem:
+    """One deviation problem (SPEC §6, eqs. 15-18).
+
+    Parameters
+    ----------
+    position : array_like (2,)
+        Robot position ``c`` (m).
+    velocity : array_like (2,)
+        Robot velocity ``v_rob`` (m/s), non-zero.
+    goal : array_like (2,)
+        Goal ``g`` (m).
+    horizon : float
+        ``t_h`` (s), > 0.
+    zones : sequence of Zone
+        Convex freezing zones, closed sets.
+    constraint : {"endpoint", "path"}
+        What must avoid the zones: the target point (paper) or the whole segment to it.
+    fallback_max_cohesion : float
+        Cap on the cohesion of fallback candidates (``inf``: no cap).
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    goal: np.ndarray
+    horizon: float
+    zones: tuple[Zone, ...] = ()
+    constraint: str = "endpoint"
+    fallback_max_cohesion: float = math.inf
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", _vec2(self.position, "robot.position"))
+        object.__setattr__(self, "velocity", _vec2(self.velocity, "robot.velocity"))
+        object.__setattr__(self, "goal", _vec2(self.goal, "robot.goal"))
+        if float(np.hypot(*self.velocity)) <= 0.0:
+            raise ProblemError("robot.velocity: must be non-zero")
+        h = self.horizon
+        if isinstance(h, bool) or not isinstance(h, (int, float, np.floating)) or \
+                not math.isfinite(h) or h <= 0:
+            raise ProblemError("horizon: must be a finite number > 0")
+        object.__setattr__(self, "horizon", float(h))
+        zones = tuple(self.zones)
+        for k, z in enumerate(zones):
+            if not isinstance(z, Zone):
+                raise ProblemError(f"zones[{k}]: expected a Zone")
+        object.__setattr__(self, "zones", zones)
+        if self.constraint not in ("endpoint", "path"):
+            raise ProblemError("constraint: must be 'endpoint' or 'path'")
+        f = self.fallback_max_cohesion
+        if f is None:
+            f = math.inf
+        if isinstance(f, bool) or not isinstance(f, (int, float, np.floating)) or math.isnan(f):
+            raise ProblemError("fallback_max_cohesion: must be a number")
+        object.__setattr__(self, "fallback_max_cohesion", float(f))
+
+    @classmethod
+    def build(cls, position, velocity, goal, horizon, zones: Sequence = (),
+              cohesions: Sequence | None = None, **kwargs) -> DeviationProblem:
+        """Build from raw polygons (lists of points) and an optional list of cohesions."""
+        cohesions = [None] * len(zones) if cohesions is None else list(cohesions)
+        zs = tuple(z if isinstance(z, Zone) else Zone(np.asarray(z, float), c)
+                   for z, c in zip(zones, cohesions, strict=True))
+        return cls(position, velocity, goal, horizon, zs, **kwargs)
+
+    # -- derived geometry -------------------------------------------------------------------
+    @property
+    def radius(self) -> float:
+        """``r = |v_rob| t_h``."""
+        return float(np.hypot(*self.velocity)) * self.horizon
+
+    @property
+    def heading(self) -> float:
+        """Absolute direction of ``v_rob`` (rad)."""
+        return math.atan2(self.velocity[1], self.velocity[0])
+
+    @property
+    def goal_phi(self) -> float | None:
+        """The deviation that points at the goal, or ``None`` when ``g == c``."""
+        d = self.goal - self.position
+        if float(np.hypot(*d)) <= 1e-12:
+            return None
+        return wrap_angle(math.atan2(d[1], d[0]) - self.heading)
+
+    def point(self, phi):
+        """``p(phi) = c + R(phi) v_rob t_h`` for a float or an array of angles."""
+        a = self.heading + np.asarray(phi, dtype=float)
+        r = self.radius
+        pts = np.stack([self.position[0] + r * np.cos(a), self.position[1] + r * np.sin(a)],
+                       axis=-1)
+        return pts
+
+    def objective(self, phi):
+        """``|p(phi) - g|`` (eqs. 16 and 18)."""
+        return np.linalg.norm(self.point(phi) - self.goal, axis=-1)
+
+    def fallback_order(self) -> list[int]:
+        """Fallback candidates: group zones (cohesion not null) under the cap, ascending
+        cohesion, ties by index (SPEC §6)."""
+        cands = [k for k, z in enumerate(self.zones)
+                 if z.cohesion is not None and z.has_interior
+                 and z.cohesion <= self.fallback_max_cohesion]
+        return sorted(cands, key=lambda k: (self.zones[k].cohesion, k))
+
+    @cached_property
+    def scale(self) -> float:
+        """A length scale of the scene, for tolerances."""
+        m = max(1.0, self.radius, float(np.max(np.abs(self.position))),
+                float(np.max(np.abs(self.goal))))
+        for z in self.zones:
+            if z.vertices.size:
+                m = max(m, float(np.max(np.abs(z.vertices))))
+        return m
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "robot": {"position": self.position.tolist(), "velocity": self.velocity.tolist(),
+                      "goal": self.goal.tolist()},
+            "horizon": self.horizon,
+            "zones": [z.to_json() for z in self.zones],
+            "constraint": self.constraint,
+            "fallback_max_cohesion": (None if math.isinf(self.fallback_max_cohesion)
+                                      else self.fallback_max_cohesion),
+        }
+
+    @classmethod
+    def from_json(cls, data: Any) -> DeviationProblem:
+        """Parse the JSON contract of SPEC §6; errors name the field."""
+        from comet_opt.io import parse_deviation_problem
+
+        return parse_deviation_problem(data)
+
+
+@dataclass
+class DeviationResult:
+    """The answer of any deviation solver (SPEC §6).
+
+    Attributes
+    ----------
+    mode : {"free", "avoid", "fallback", "infeasible"}
+    phi : float or None
+        Deviation angle (rad, positive = left), ``None`` when infeasible.
+    target : ndarray (2,) or None
+        ``p(phi)``.
+    zone : int or None
+        Index of the fallback zone.
+    objective : float or None
+        ``|target - g|``.
+    certificate : object or None
+        For the exact solver a :class:`~comet_opt.solvers.exact.Certificate`.
+    solver : str
+        Registered name of the solver that produced this result.
+    status : str
+        ``optimal``, ``feasible`` (a local or unproven answer), ``infeasible`` (proven),
+        ``time_limit``, ``iteration_limit``, ``numerical_error`` or ``error``.
+    solve_time : float
+        Seconds spent in the solver.
+    iterations : int or None
+    residual : float or None
+        Largest constraint violation of the returned point (m), where the solver reports one.
+    extras : dict
+        Backend-specific details (optimality gap, selected half-spaces, messages).
+    """
+
+    mode: str
+    phi: float | None
+    target: np.ndarray | None
+    zone: int | None
+    objective: float | None
+    certificate: Any = None
+    solver: str = "exact"
+    status: str = "optimal"
+    solve_time: float = 0.0
+    iterations: int | None = None
+    residual: float | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def found(self) -> bool:
+        """True when the solver returned an answer it claims (free/avoid/fallback)."""
+        return self.mode in ("free", "avoid", "fallback") and self.phi is not None
+
+    def to_json(self) -> dict[str, Any]:
+        """The command-line output of SPEC §6."""
+        return {
+            "mode": self.mode,
+            "phi": None if self.phi is None else float(self.phi),
+            "target": None if self.target is None else [float(x) for x in self.target],
+            "zone": None if self.zone is None else int(self.zone),
+            "objective": None if self.objective is None else float(self.objective),
+        }
