@@ -1,0 +1,104 @@
+"""Group classification (SPEC §2, eqs. 5-6).
+
+A pair (i, j) is *compatible* when ``|p_i - p_j| <= gamma`` and either both are static (eq. 5
+only) or both move and get no farther apart over ``lookahead`` (eq. 6). Groups are the clusters
+of a complete-linkage clustering with distance ``|p_i - p_j|`` for compatible pairs and infinity
+otherwise, cut at ``gamma`` (SPEC §2 [choice]): every pair inside a group then satisfies eqs. 5-6,
+as the paper requires. People are sorted by id first, so the result does not depend on the
+order in which they are given.
+
+Rules (``params.rule``):
+
+* ``paper`` — exactly eqs. 5-6.
+* ``heading`` — ``paper`` plus a bound on the heading difference of moving pairs,
+  ``|angle(v_i, v_j)| <= max_heading_diff``.
+
+(A persistence rule over a time window needs state across frames; see
+:mod:`comet_opt.group_tracking` where it is implemented.)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.cluster.hierarchy import fcluster, linkage
+from scipy.spatial.distance import squareform
+
+from .params import CometParams
+from .types import Group, Person
+
+__all__ = ["Grouping", "compatibility_distances", "compatible", "classify_groups"]
+
+
+@dataclass(frozen=True)
+class Grouping:
+    """Groups (size >= 2, sorted by smallest member id) and individuals (sorted ids)."""
+
+    groups: list[tuple[int, ...]]
+    individuals: list[int]
+
+    def as_groups(self, people: Sequence[Person], include_individuals: bool = False
+                  ) -> list[Group]:
+        """The groups as :class:`Group` objects (optionally with individuals as size 1)."""
+        by_id = {p.id: p for p in people}
+        out = [Group(tuple(by_id[i] for i in ids)) for ids in self.groups]
+        if include_individuals:
+            out += [Group((by_id[i],)) for i in self.individuals]
+        return out
+
+
+def compatibility_distances(P: np.ndarray, V: np.ndarray, params: CometParams) -> np.ndarray:
+    """``(n, n)`` matrix: ``|p_i - p_j|`` for compatible pairs (eqs. 5-6), ``inf`` otherwise."""
+    P = np.asarray(P, float).reshape(-1, 2)
+    V = np.asarray(V, float).reshape(-1, 2)
+    D = np.linalg.norm(P[:, None] - P[None], axis=-1)                 # eq. 5
+    Q = P + V * params.lookahead
+    Dq = np.linalg.norm(Q[:, None] - Q[None], axis=-1)
+    speed = np.linalg.norm(V, axis=1)
+    static = speed < params.static_speed
+    both_static = static[:, None] & static[None]
+    both_moving = ~static[:, None] & ~static[None]
+    ok = D <= params.gamma
+    ok &= both_static | (both_moving & (D >= Dq))                     # eq. 6, SPEC §2 choice
+    if params.rule == "heading":
+        h = np.arctan2(V[:, 1], V[:, 0])
+        dh = np.abs((h[:, None] - h[None] + np.pi) % (2 * np.pi) - np.pi)
+        ok &= both_static | (dh <= params.max_heading_diff)
+    out = np.where(ok, D, np.inf)
+    np.fill_diagonal(out, 0.0)
+    return out
+
+
+def compatible(pi: Person, pj: Person, params: CometParams) -> bool:
+    """True when the pair satisfies eqs. 5-6 (and the rule's extra condition)."""
+    D = compatibility_distances(np.stack([pi.position, pj.position]),
+                                np.stack([pi.velocity, pj.velocity]), params)
+    return bool(np.isfinite(D[0, 1]))
+
+
+def classify_groups(people: Sequence[Person], params: CometParams | None = None) -> Grouping:
+    """Classify people into groups and individuals (SPEC §2)."""
+    params = CometParams() if params is None else params
+    people = sorted(people, key=lambda p: p.id)
+    ids = [p.id for p in people]
+    if len(set(ids)) != len(ids):
+        raise ValueError("people: ids must be unique")
+    n = len(people)
+    if n < 2:
+        return Grouping([], ids)
+    P = np.array([p.position for p in people])
+    V = np.array([p.velocity for p in people])
+    D = compatibility_distances(P, V, params)
+    big = 10.0 * params.gamma + 1.0          # any finite stand-in above gamma acts as infinity
+    D = np.where(np.isfinite(D), D, big)
+    Z = linkage(squareform(D, checks=False), method="complete")
+    labels = fcluster(Z, t=params.gamma, criterion="distance")
+    clusters: dict[int, list[int]] = {}
+    for pid, lab in zip(ids, labels, strict=True):
+        clusters.setdefault(int(lab), []).append(pid)
+    groups = sorted((tuple(sorted(c)) for c in clusters.values() if len(c) >= 2),
+                    key=lambda g: g[0])
+    individuals = sorted(c[0] for c in clusters.values() if len(c) == 1)
+    return Grouping(groups, individuals)
