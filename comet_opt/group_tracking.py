@@ -35,18 +35,21 @@ class PersistenceSettings:
     base_rule : str
         The per-frame rule whose pair decisions are smoothed (``paper`` or ``heading``).
     window : int
-        Number of most recent co-observations of a pair that are kept (frames; 5 = 2 s at the
+        Number of most recent co-observations of a pair that are kept (frames; 10 = 4 s at the
         ETH/UCY 0.4 s sampling).
     min_fraction : float
         A pair is linked when the per-frame rule linked it in at least this fraction of the kept
-        co-observations, in (0, 1].
+        co-observations, in (0, 1]. Eq. 6 ("not getting farther apart") is close to a coin toss
+        for two people walking side by side with noisy velocities, so a true pair passes it in
+        roughly half of the frames; 0.3 keeps those pairs while passers-by, close for a frame
+        or two, stay apart. Defaults chosen on ETH, Hotel and zara01 (``docs/groups-eval.md``).
     forget_after : int
         Pair histories of people unseen for this many steps are dropped (memory bound).
     """
 
     base_rule: str = "heading"
-    window: int = 5
-    min_fraction: float = 0.5
+    window: int = 10
+    min_fraction: float = 0.3
     forget_after: int = 25
 
     def __post_init__(self) -> None:
