@@ -1,0 +1,404 @@
+"""Run the benchmark: every solver on every case, per profile, cold and warm, into a CSV.
+
+Work is cut into *chunks*: one test set, one solver, one profile and a list of cases. A chunk
+runs on one worker, one measurement at a time, so timings are not disturbed by the
+benchmark's own parallelism (on a Dask cluster each task also takes a lock named after its
+worker, so even a worker with several threads measures one problem at a time).
+
+Runs
+----
+``cold``
+    A freshly parsed problem object (no cached geometry) and no warm start.
+``warm``
+    The solver is first called, untimed, on the same scene one control period earlier (the
+    robot 5 cm back), then timed on the problem with the case's warm start passed as
+    ``warm_start=`` when the solver takes one (``warm_start_used`` says whether it did): what
+    a robot re-solving at 20 Hz pays.
+
+Each measurement is repeated ``repeats`` times and the minimum wall time is kept (the answer
+of the first repetition is judged). The results file is resumable: rows whose key
+(``testset, case, solver, profile, run``) is already present are skipped.
+"""
+
+from __future__ import annotations
+
+import csv
+import inspect
+import io
+import json
+import math
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .metrics import check_deviation
+from .profiles import family_of, get_profile, settings_for
+from .testsets import DeviationCase, TestSet
+
+__all__ = ["RESULT_FIELDS", "ResultsFile", "Chunk", "plan_chunks", "run_chunk",
+           "run_benchmark", "RUNS", "deviation_solver_names", "WARM_START_NAMES"]
+
+RUNS = ("cold", "warm")
+#: Keyword names under which a solver may take a warm start (first match is used).
+WARM_START_NAMES = ("warm_start", "phi0", "initial_phi", "x0")
+
+RESULT_FIELDS = [
+    "testset", "kind", "case", "family", "constraint", "n_zones", "solver", "solver_family",
+    "profile", "run", "warm_start_used", "status", "mode", "zone", "ref_mode", "success",
+    "reason", "objective", "ref_objective", "gap", "residual", "control_error", "time_s",
+    "solver_time_s", "iterations", "settings",
+]
+KEY_FIELDS = ("testset", "case", "solver", "profile", "run")
+
+
+# --------------------------------------------------------------------------- results file
+class ResultsFile:
+    """A CSV of result rows that an interrupted run continues (rows are appended, flushed)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def rows(self) -> list[dict[str, str]]:
+        if not self.path.exists():
+            return []
+        text = self.path.read_text()
+        if text and not text.endswith("\n"):      # cut mid-row by an interruption
+            text = text[: text.rfind("\n") + 1]
+        if not text:
+            return []
+        reader = csv.DictReader(io.StringIO(text))
+        if reader.fieldnames != RESULT_FIELDS:
+            from comet_opt.commands import UsageError
+
+            raise UsageError(f"{self.path}: columns differ from this version's results file; "
+                             "use another --out")
+        return list(reader)
+
+    def done_keys(self) -> set[tuple[str, ...]]:
+        return {tuple(r[k] for k in KEY_FIELDS) for r in self.rows()}
+
+    def append(self, rows: Iterable[dict[str, Any]]) -> None:
+        rows = list(rows)
+        if not rows:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        if not new:
+            data = self.path.read_bytes()
+            if not data.endswith(b"\n"):                   # drop a half-written last row
+                with self.path.open("r+b") as fh:
+                    fh.truncate(data.rfind(b"\n") + 1)
+            new = self.path.stat().st_size == 0
+        with self.path.open("a", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=RESULT_FIELDS)
+            if new:
+                w.writeheader()
+            for r in rows:
+                w.writerow({k: _fmt(r.get(k)) for k in RESULT_FIELDS})
+            fh.flush()
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    if isinstance(v, dict):
+        return json.dumps(v, sort_keys=True)
+    return str(v)
+
+
+# --------------------------------------------------------------------------- solvers
+def deviation_solver_names() -> list[str]:
+    """Every registered deviation solver whose backend is installed (plus ``torch-batched``
+    when torch imports)."""
+    from comet_opt.solvers import available_solvers
+
+    names = list(available_solvers())
+    try:
+        from comet_opt.solvers import batched_torch  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        if "torch-batched" not in names:
+            names.append("torch-batched")
+    return names
+
+
+def _deviation_function(name: str) -> Callable[..., Any]:
+    """The callable behind a registered solver name (for signatures and direct calls)."""
+    if name == "torch-batched":
+        from comet_opt.solvers.batched_torch import solve
+
+        return solve
+    from comet_opt import solvers
+
+    loader = getattr(solvers, "_load", None)
+    fn = loader(name) if loader is not None and name in getattr(solvers, "_REGISTRY", {}) \
+        else None
+    if fn is not None:
+        return fn
+    return lambda problem, **kw: solvers.solve_deviation(problem, name, **kw)
+
+
+def _warm_keyword(fn: Callable[..., Any]) -> str | None:
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return None
+    for n in WARM_START_NAMES:
+        if n in params:
+            return n
+    return None
+
+
+# --------------------------------------------------------------------------- chunks
+@dataclass
+class Chunk:
+    """One unit of work: a solver and a profile on some cases of one test set."""
+
+    testset: str
+    solver: str
+    profile: str
+    cases: list[dict[str, Any]]          # cases as JSON (cheap to ship to a worker)
+    runs: tuple[str, ...] = RUNS
+    skip: set[tuple[str, str]] = field(default_factory=set)   # (case, run) already done
+    repeats: int = 3
+
+    @property
+    def measurements(self) -> int:
+        return len(self.cases) * len(self.runs) - len(self.skip)
+
+
+def plan_chunks(testsets: Sequence[TestSet], solvers: Sequence[str], profiles: Sequence[str],
+                runs: Sequence[str] = RUNS, done: set[tuple[str, ...]] | None = None,
+                chunk_size: int = 25, repeats: int = 3,
+                mpc_backends: Sequence[str] = ()) -> list[Chunk]:
+    """Cut the work into chunks, leaving out measurements already in ``done``."""
+    done = done or set()
+    chunks = []
+    for ts in testsets:
+        names = list(solvers) if ts.kind == "deviation" else [f"mpc:{b}" for b in mpc_backends]
+        for profile in profiles:
+            for solver in names:
+                for s in range(0, len(ts.cases), chunk_size):
+                    part = ts.cases[s:s + chunk_size]
+                    skip = {(c.name, run) for c in part for run in runs
+                            if (ts.name, c.name, solver, profile, run) in done}
+                    if len(skip) == len(part) * len(runs):
+                        continue
+                    chunks.append(Chunk(ts.name, solver, profile, [c.to_json() for c in part],
+                                        tuple(runs), skip, repeats))
+    return chunks
+
+
+@dataclass
+class ReferenceCache:
+    """Exact answers and their verifications, shared by the chunks of one process."""
+
+    exact: dict[str, Any] = field(default_factory=dict)
+    verified: dict[tuple, bool] = field(default_factory=dict)
+
+    def reference(self, case: DeviationCase):
+        if case.name not in self.exact:
+            from comet_opt.solvers.exact import solve
+
+            self.exact[case.name] = solve(case.fresh_problem())
+        return self.exact[case.name]
+
+    def verify(self, case: DeviationCase, result, tol: float) -> bool:
+        from comet_opt.solvers.exact import verify
+
+        ref = self.reference(case)
+        same = (result.mode == ref.mode and result.zone == ref.zone and result.phi is not None
+                and ref.phi is not None and abs(float(result.phi) - float(ref.phi)) <= 1e-12)
+        key = (case.name, tol) if same else (case.name, tol, result.mode, result.zone,
+                                              None if result.phi is None else float(result.phi))
+        if key not in self.verified:
+            self.verified[key] = bool(verify(case.problem, ref if same else result, tol=tol).ok)
+        return self.verified[key]
+
+
+def _earlier(problem):
+    """The same scene one 20 Hz control period (5 cm) earlier (see the testsets module)."""
+    from comet_opt.solvers.problem import DeviationProblem
+
+    u = problem.velocity / np.hypot(*problem.velocity)
+    return DeviationProblem(problem.position - 0.05 * u, problem.velocity, problem.goal,
+                            problem.horizon, problem.zones, problem.constraint,
+                            problem.fallback_max_cohesion)
+
+
+def _call(fn, problem, settings):
+    t0 = time.perf_counter()
+    try:
+        res = fn(problem, **settings)
+        err = None
+    except Exception as exc:  # a benchmark records a crash as a failed row, never stops
+        res, err = None, f"{type(exc).__name__}: {exc}"
+    return res, time.perf_counter() - t0, err
+
+
+def _deviation_rows(chunk: Chunk, cache: ReferenceCache,
+                    progress: Callable[[int], None] | None) -> Iterator[dict[str, Any]]:
+    profile = get_profile(chunk.profile)
+    fn = _deviation_function(chunk.solver)
+    settings = settings_for(profile, chunk.solver, fn)
+    warm_kw = _warm_keyword(fn)
+    cases = [DeviationCase.from_json(c) for c in chunk.cases]
+    if cases:                                   # load modules, build and cache functions
+        _call(fn, cases[0].fresh_problem(), settings)
+    for case in cases:
+        ref = cache.reference(case)
+        for run in chunk.runs:
+            if (case.name, run) in chunk.skip:
+                continue
+            kw = dict(settings)
+            used = False
+            best, res, err = math.inf, None, None
+            for rep in range(max(1, chunk.repeats)):
+                if run == "cold":
+                    problem = case.fresh_problem()
+                else:
+                    problem = case.problem
+                    _call(fn, _earlier(problem), settings)
+                    if warm_kw is not None and case.warm_start is not None:
+                        kw[warm_kw] = case.warm_start
+                        used = True
+                r, dt, e = _call(fn, problem, kw)
+                if rep == 0:
+                    res, err = r, e
+                best = min(best, dt)
+            row = _row_base(chunk, case, run, settings, used)
+            row.update(ref_mode=ref.mode, ref_objective=ref.objective, time_s=best)
+            if err is not None or res is None:
+                row.update(status="error", success=False, reason=err or "no result")
+            else:
+                chk = check_deviation(case.problem, ref, res, profile.objective_tol,
+                                      profile.feasibility_tol,
+                                      verified=None if res.mode != ref.mode
+                                      else _lazy_verify(cache, case, res, profile))
+                row.update(status=res.status, mode=res.mode, zone=res.zone,
+                           success=chk.success, reason=chk.reason,
+                           objective=res.objective, gap=chk.gap, residual=chk.residual,
+                           solver_time_s=res.solve_time, iterations=res.iterations)
+            if progress is not None:
+                progress(1)
+            yield row
+
+
+def _lazy_verify(cache, case, res, profile):
+    """Verify only answers that pass the cheaper checks (verify costs milliseconds)."""
+    ref = cache.reference(case)
+    if ref.mode == "infeasible" or res.phi is None:
+        return True
+    if ref.mode == "fallback" and res.zone != ref.zone:
+        return True
+    gap = float(case.problem.objective(float(res.phi))) - float(ref.objective)
+    if abs(gap) > profile.objective_tol:
+        return True                       # fails on the gap anyway
+    return cache.verify(case, res, profile.feasibility_tol)
+
+
+def _row_base(chunk: Chunk, case, run: str, settings: dict, used: bool) -> dict[str, Any]:
+    p = getattr(case, "problem", None)
+    return {
+        "testset": chunk.testset, "kind": case.kind, "case": case.name, "family": case.family,
+        "constraint": getattr(p, "constraint", ""), "n_zones": len(getattr(p, "zones", ())),
+        "solver": chunk.solver, "solver_family": family_of(chunk.solver),
+        "profile": chunk.profile, "run": run, "warm_start_used": used, "settings": settings,
+    }
+
+
+def run_chunk(chunk: Chunk, cache: ReferenceCache | None = None,
+              progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
+    """Measure one chunk (on whichever process runs it) and return its rows."""
+    cache = ReferenceCache() if cache is None else cache
+    if chunk.solver.startswith("mpc:"):
+        from .mpc_cases import mpc_rows
+
+        return list(mpc_rows(chunk, progress))
+    return list(_deviation_rows(chunk, cache, progress))
+
+
+# --------------------------------------------------------------------------- executors
+def _dask_chunk(chunk: Chunk) -> list[dict[str, Any]]:
+    """Run a chunk on a Dask worker, holding that worker's measurement lock."""
+    from distributed import Lock, get_worker
+
+    with Lock(f"comet-opt-bench-{get_worker().address}"):
+        return run_chunk(chunk)
+
+
+def _execute(chunks: list[Chunk], executor: str, scheduler: str | None, workers: int,
+             on_rows: Callable[[list[dict[str, Any]]], None],
+             progress: Callable[[int], None] | None) -> None:
+    if executor == "serial":
+        cache = ReferenceCache()
+        for ch in chunks:
+            on_rows(run_chunk(ch, cache, progress))
+        return
+    if executor != "dask":
+        raise ValueError(f"executor: unknown {executor!r}; known: serial, dask")
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futures = [client.submit(_dask_chunk, ch, pure=False) for ch in chunks]
+        sizes = {f.key: ch.measurements for f, ch in zip(futures, chunks, strict=True)}
+        for fut in as_completed(futures):
+            on_rows(fut.result())
+            if progress is not None:
+                progress(sizes[fut.key])
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_benchmark(testsets: Sequence[TestSet], solvers: Sequence[str], profiles: Sequence[str],
+                  results: ResultsFile, runs: Sequence[str] = RUNS, repeats: int = 3,
+                  executor: str = "serial", scheduler: str | None = None, workers: int = 2,
+                  mpc_backends: Sequence[str] = (), show_progress: bool = True,
+                  chunk_size: int = 25) -> int:
+    """Run what ``results`` does not hold yet; returns the number of new rows."""
+    for p in profiles:
+        get_profile(p)
+    for r in runs:
+        if r not in RUNS:
+            raise ValueError(f"runs: unknown {r!r}; known: {', '.join(RUNS)}")
+    chunks = plan_chunks(testsets, solvers, profiles, runs, results.done_keys(), chunk_size,
+                         repeats, mpc_backends)
+    total = sum(ch.measurements for ch in chunks)
+    count = 0
+    bar = None
+    if show_progress and total:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="run", desc="bench", dynamic_ncols=True)
+
+    def on_rows(rows):
+        nonlocal count
+        results.append(rows)
+        count += len(rows)
+
+    progress = None if bar is None else bar.update
+    try:
+        _execute(chunks, executor, scheduler, workers, on_rows,
+                 progress if executor == "serial" else progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    return count
