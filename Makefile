@@ -21,7 +21,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 venv: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/comet-opt run
+	$(BIN)/comet-opt example
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

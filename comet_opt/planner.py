@@ -141,7 +141,7 @@ def comet_deviation(robot: RobotState, people: Sequence[Person], params: CometPa
 def frozone_deviation(robot: RobotState, people: Sequence[Person],
                       params: CometParams) -> FrozoneResult:
     """Frozone (eqs. 1-4): ``phi_froz`` is the smaller of ``phi_1`` and ``phi_2`` (SPEC §6)."""
-    pf = potentially_freezing_people(robot, people, params)
+    pf = potentially_freezing_people(robot, sorted(people, key=lambda p: p.id), params)
     zone = frozone_zone(pf, params)
     if zone is None:
         return FrozoneResult("free", 0.0, None, None, None)
@@ -168,6 +168,7 @@ def plan(robot: RobotState, people: Sequence[Person], params: CometParams | None
          solver: str = "exact", **settings) -> ScenePlan:
     """Run CoMet and Frozone on one scene."""
     params = CometParams() if params is None else params
+    people = sorted(people, key=lambda p: p.id)      # results independent of input order
     grouping = classify_groups(people, params)
     reports, zones = _reports(robot, people, grouping, params)
     problem = _problem(robot, zones, params)

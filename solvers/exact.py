@@ -45,6 +45,12 @@ class PackedZones:
     starts: np.ndarray   # (K,) first edge of each packed zone
     index: np.ndarray    # (K,) zone index in the problem
 
+    @cached_property
+    def edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Edge vectors ``(ex, ey)`` and their squared lengths ``qa``."""
+        e = self.W - self.V
+        return e[:, 0].copy(), e[:, 1].copy(), e[:, 0] ** 2 + e[:, 1] ** 2
+
     @classmethod
     def of(cls, problem: DeviationProblem) -> PackedZones:
         cached = problem.__dict__.get("_packed")
@@ -77,32 +83,40 @@ def _tol(problem: DeviationProblem) -> float:
 
 
 def cut_angles(problem: DeviationProblem, packed: PackedZones | None = None) -> np.ndarray:
-    """All cut angles (as deviations ``phi`` in (-pi, pi]), unsorted, possibly repeated."""
+    """All cut angles as deviations ``phi`` (unsorted, possibly repeated, in [-pi, pi))."""
     pz = PackedZones.of(problem) if packed is None else packed
     if pz.A.shape[0] == 0:
         return np.zeros(0)
-    c = problem.position
+    cx, cy = problem.position
     r = problem.radius
-    rel = pz.V - c
-    e = pz.W - pz.V
-    qa = np.einsum("ij,ij->i", e, e)
-    qb = np.einsum("ij,ij->i", e, rel)
-    qc = np.einsum("ij,ij->i", rel, rel) - r * r
-    disc = qb * qb - qa * qc
-    ok = disc >= -1e-12 * (qa * r * r + 1e-300)
-    sq = np.sqrt(np.maximum(disc, 0.0))
-    eps = 1e-12
-    pts = []
-    for sign in (-1.0, 1.0):
-        t = (-qb + sign * sq) / qa
-        m = ok & (t >= -eps) & (t <= 1.0 + eps)
-        pts.append(rel[m] + t[m, None] * e[m])
+    rx = pz.V[:, 0] - cx
+    ry = pz.V[:, 1] - cy
+    ex, ey, qa = pz.edges
+    qb = ex * rx + ey * ry
+    d2 = rx * rx + ry * ry
+    disc = qb * qb - qa * (d2 - r * r)
+    m = disc >= -1e-12 * qa * r * r
+    xs, ys = [], []
+    if m.any():
+        sq = np.sqrt(np.maximum(disc[m], 0.0))
+        qam, qbm = qa[m], qb[m]
+        t = np.concatenate([(-qbm - sq) / qam, (-qbm + sq) / qam])
+        ok = (t >= -1e-12) & (t <= 1.0 + 1e-12)
+        rxm = np.concatenate([rx[m], rx[m]])
+        rym = np.concatenate([ry[m], ry[m]])
+        exm = np.concatenate([ex[m], ex[m]])
+        eym = np.concatenate([ey[m], ey[m]])
+        xs.append((rxm + t * exm)[ok])
+        ys.append((rym + t * eym)[ok])
     if problem.constraint == "path":
-        d2 = np.einsum("ij,ij->i", rel, rel)
         inside = (d2 <= r * r * (1 + 1e-12)) & (d2 > 1e-24)
-        pts.append(rel[inside])
-    P = np.concatenate(pts)
-    return wrap_angle(np.arctan2(P[:, 1], P[:, 0]) - problem.heading)
+        xs.append(rx[inside])
+        ys.append(ry[inside])
+    if not xs:
+        return np.zeros(0)
+    x = np.concatenate(xs) if len(xs) > 1 else xs[0]
+    y = np.concatenate(ys) if len(ys) > 1 else ys[0]
+    return (np.arctan2(y, x) - (problem.heading - math.pi)) % _TWO_PI - math.pi
 
 
 def blocked_mask(problem: DeviationProblem, phi: np.ndarray,
@@ -114,8 +128,12 @@ def blocked_mask(problem: DeviationProblem, phi: np.ndarray,
     if pz.A.shape[0] == 0:
         return np.zeros((0, phi.size), dtype=bool)
     if problem.constraint == "endpoint":
-        P = problem.point(phi)                                        # (T, 2)
-        S = pz.A @ P.T - pz.b[:, None]                                # (E, T)
+        a = phi + problem.heading
+        r = problem.radius
+        P = np.empty((2, phi.size))
+        P[0] = problem.position[0] + r * np.cos(a)
+        P[1] = problem.position[1] + r * np.sin(a)
+        S = pz.A @ P - pz.b[:, None]                                  # (E, T)
         return np.maximum.reduceat(S, pz.starts, axis=0) < -tol
     # path: does the segment c + s u, s in [0, r], meet the open zone?
     a = problem.heading + phi
@@ -147,19 +165,23 @@ def inside_mask(problem: DeviationProblem, phi: np.ndarray,
 
 def _pick(problem: DeviationProblem, phis: np.ndarray, ok: np.ndarray) -> int | None:
     """Index of the best admissible candidate, with SPEC §6 tie-breaking."""
-    idx = np.flatnonzero(ok)
-    if idx.size == 0:
-        return None
-    cand = phis[idx]
     g = problem.goal_phi
-    dist = np.zeros_like(cand) if g is None else np.abs(wrap_angle(cand - g))
-    best = dist.min()
-    near = dist <= best + 1e-12
-    sub = idx[near]
-    sc = phis[sub]
+    if g is None:
+        dist = np.where(ok, 0.0, np.inf)
+    else:
+        dist = np.where(ok, np.abs((phis - g + math.pi) % _TWO_PI - math.pi), np.inf)
+    i = int(np.argmin(dist))
+    best = dist[i]
+    if not math.isfinite(best):
+        return None
+    near = np.flatnonzero(dist <= best + 1e-12)
+    if near.size == 1:
+        return i
+    sc = phis[near]
+    mag = np.round(np.abs((sc + math.pi) % _TWO_PI - math.pi), 12)
     # smaller |phi| first, then phi > 0
-    order = np.lexsort((sc <= 0, np.round(np.abs(sc), 12)))
-    return int(sub[order[0]])
+    order = np.lexsort((sc <= 0, mag))
+    return int(near[order[0]])
 
 
 def solve(problem: DeviationProblem) -> DeviationResult:
@@ -191,15 +213,19 @@ def solve(problem: DeviationProblem) -> DeviationResult:
                     if best is not None:
                         mode, zone = "fallback", m
                         break
-    cert = Certificate(problem, np.sort(np.unique(np.round(cuts, 15))) if cuts.size else cuts)
+    cert = Certificate(problem, cuts)
     dt = time.perf_counter() - t0
     if mode == "infeasible":
         return DeviationResult("infeasible", None, None, None, None, cert, solve_time=dt,
                                status="infeasible")
     phi = float(phis[best])
-    target = problem.point(phi)
-    return DeviationResult(mode, phi, target, zone, float(np.hypot(*(target - problem.goal))),
-                           cert, solve_time=dt)
+    phi = math.pi if phi <= -math.pi else phi
+    a = problem.heading + phi
+    r = problem.radius
+    tx = problem.position[0] + r * math.cos(a)
+    ty = problem.position[1] + r * math.sin(a)
+    obj = math.hypot(tx - problem.goal[0], ty - problem.goal[1])
+    return DeviationResult(mode, phi, np.array([tx, ty]), zone, obj, cert, solve_time=dt)
 
 
 @dataclass
@@ -212,7 +238,14 @@ class Certificate:
     """
 
     problem: DeviationProblem = field(repr=False)
-    cuts: np.ndarray
+    raw_cuts: np.ndarray = field(repr=False)
+
+    @cached_property
+    def cuts(self) -> np.ndarray:
+        """Sorted, de-duplicated cut deviations in (-pi, pi]."""
+        if self.raw_cuts.size == 0:
+            return self.raw_cuts
+        return np.unique(np.round(wrap_angle(self.raw_cuts), 15))
 
     @cached_property
     def _arcs(self):
@@ -342,7 +375,7 @@ def verify(problem: DeviationProblem, result: DeviationResult, tol: float = 1e-6
 
     pz = PackedZones.of(problem)
     cuts = cut_angles(problem, pz)
-    cert = Certificate(problem, np.sort(np.unique(np.round(cuts, 15))) if cuts.size else cuts)
+    cert = Certificate(problem, cuts)
     free = cert.free_intervals()
     probe = np.linspace(-math.pi, math.pi, probes, endpoint=False)
     probe_blocked = _shapely_blocked(problem, probe, tol).any(axis=0)

@@ -201,23 +201,24 @@ class DeviationProblem:
         return cls(position, velocity, goal, horizon, zs, **kwargs)
 
     # -- derived geometry -------------------------------------------------------------------
-    @property
+    @cached_property
     def radius(self) -> float:
         """``r = |v_rob| t_h``."""
-        return float(np.hypot(*self.velocity)) * self.horizon
+        return math.hypot(float(self.velocity[0]), float(self.velocity[1])) * self.horizon
 
-    @property
+    @cached_property
     def heading(self) -> float:
         """Absolute direction of ``v_rob`` (rad)."""
-        return math.atan2(self.velocity[1], self.velocity[0])
+        return math.atan2(float(self.velocity[1]), float(self.velocity[0]))
 
-    @property
+    @cached_property
     def goal_phi(self) -> float | None:
         """The deviation that points at the goal, or ``None`` when ``g == c``."""
-        d = self.goal - self.position
-        if float(np.hypot(*d)) <= 1e-12:
+        dx = float(self.goal[0] - self.position[0])
+        dy = float(self.goal[1] - self.position[1])
+        if math.hypot(dx, dy) <= 1e-12:
             return None
-        return wrap_angle(math.atan2(d[1], d[0]) - self.heading)
+        return wrap_angle(math.atan2(dy, dx) - self.heading)
 
     def point(self, phi):
         """``p(phi) = c + R(phi) v_rob t_h`` for a float or an array of angles."""
@@ -233,7 +234,8 @@ class DeviationProblem:
 
     def fallback_order(self) -> list[int]:
         """Fallback candidates: group zones (cohesion not null) under the cap, ascending
-        cohesion, ties by index (SPEC §6)."""
+        cohesion, ties by index (SPEC §6).
+        """
         cands = [k for k, z in enumerate(self.zones)
                  if z.cohesion is not None and z.has_interior
                  and z.cohesion <= self.fallback_max_cohesion]

@@ -1,0 +1,68 @@
+"""``comet-opt prop1``: check Proposition 1 (SPEC §6) on scenes, saving counterexamples."""
+
+from __future__ import annotations
+
+import json
+
+NAME = "prop1"
+HELP = "check Proposition 1 (phi_com <= phi_froz) on scene files or random scenes"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("scenes", nargs="*", help="scene JSON files (SPEC §6 scene contract)")
+    parser.add_argument("--random", type=int, default=0, metavar="N",
+                        help="also check N random scenes")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random scenes")
+    parser.add_argument("--out", metavar="DIR",
+                        help="save every scene where a comparison fails to DIR as JSON")
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    import numpy as np
+
+    from comet_opt.commands import UsageError
+    from comet_opt.io import load_json, parse_scene
+    from comet_opt.planner import check_proposition1, plan
+    from comet_opt.scenes import random_scene, scene_to_json
+
+    if args.random < 0:
+        raise UsageError("--random: must be >= 0")
+    if not args.scenes and not args.random:
+        raise UsageError("give scene files or --random N")
+    scenes = [(str(f), *parse_scene(load_json(f))) for f in args.scenes]
+    rng = np.random.default_rng(args.seed)
+    scenes += [(f"random-{args.seed}-{i}", *random_scene(rng)) for i in range(args.random)]
+    counts = {"scenes": 0, "premise": 0, "both_avoid": 0, "comet_le_phi1_fail": 0,
+              "comet_le_phi1_fail_with_premise": 0, "comparable_froz": 0,
+              "comet_le_froz_fail": 0}
+    failures = []
+    out_dir = Path(args.out) if args.out else None
+    for name, robot, people, params in scenes:
+        scene = plan(robot, people, params)
+        chk = check_proposition1(scene)
+        counts["scenes"] += 1
+        counts["premise"] += chk.premise
+        if chk.comet_le_phi1 is not None:
+            counts["both_avoid"] += 1
+            if not chk.comet_le_phi1:
+                counts["comet_le_phi1_fail"] += 1
+                counts["comet_le_phi1_fail_with_premise"] += chk.premise
+        if chk.comet_le_froz is not None:
+            counts["comparable_froz"] += 1
+            counts["comet_le_froz_fail"] += not chk.comet_le_froz
+        if chk.comet_le_phi1 is False or chk.comet_le_froz is False:
+            rec = {"scene": name, **chk.to_json()}
+            if out_dir is not None:
+                out_dir.mkdir(parents=True, exist_ok=True)
+                path = out_dir / f"{Path(name).stem}.json"
+                tmp = path.with_suffix(".tmp")
+                tmp.write_text(json.dumps({**scene_to_json(robot, people, params),
+                                           "proposition1": chk.to_json()}, indent=1))
+                tmp.replace(path)
+                rec["saved"] = str(path)
+            failures.append(rec)
+    print(json.dumps({"counts": counts, "failures": failures}))
+    # a failure of the implied comparison under the premise refutes the proof's claim
+    return 1 if counts["comet_le_phi1_fail_with_premise"] else 0

@@ -1,0 +1,119 @@
+"""Property-based checks of the exact solver, its verifier and the batched solver."""
+
+from __future__ import annotations
+
+import doctest
+import math
+
+import numpy as np
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scenes import random_problem
+
+import comet_opt.solvers.batched as batched
+from comet_opt.solvers import DeviationProblem, DeviationResult, Zone
+from comet_opt.solvers.batched import MODE_NAMES, pack_batch, solve_batch
+from comet_opt.solvers.exact import solve, verify
+
+SETTINGS = settings(max_examples=60, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow])
+seeds = st.integers(0, 2**32 - 1)
+
+
+def brute_force_best(p: DeviationProblem, n: int = 7200):
+    """Best admissible objective over a fine grid, with shapely geometry only."""
+    phi = np.linspace(-math.pi, math.pi, n, endpoint=False)
+    pts = p.point(phi)
+    blocked = np.zeros(n, bool)
+    for z in p.zones:
+        if not z.has_interior:
+            continue
+        core = z.shape.buffer(-1e-7)
+        if p.constraint == "endpoint":
+            blocked |= shapely.contains_xy(core, pts[:, 0], pts[:, 1])
+        else:
+            segs = shapely.linestrings(np.stack([np.broadcast_to(p.position, pts.shape), pts], 1))
+            blocked |= shapely.intersects(core, segs)
+    if not (~blocked).any():
+        return None
+    return float(p.objective(phi[~blocked]).min())
+
+
+@SETTINGS
+@given(seeds)
+def test_answer_is_admissible_and_no_probe_is_better(seed):
+    p = random_problem(np.random.default_rng(seed))
+    r = solve(p)
+    v = verify(p, r)
+    assert v.ok, v.messages
+    if r.mode == "avoid":
+        best = brute_force_best(p)
+        assert best is not None and r.objective <= best + 1e-6
+
+
+@SETTINGS
+@given(seeds, st.floats(0.01, 0.8), st.sampled_from([-1.0, 1.0]))
+def test_verify_rejects_perturbed_answers(seed, delta, sign):
+    p = random_problem(np.random.default_rng(seed))
+    r = solve(p)
+    if r.mode not in ("avoid", "fallback"):
+        return
+    phi = r.phi + sign * delta
+    bad = DeviationResult(r.mode, phi, p.point(phi), r.zone, float(p.objective(phi)))
+    worse = bad.objective > r.objective + 1e-5
+    if worse:
+        assert not verify(p, bad).ok
+
+
+@SETTINGS
+@given(seeds)
+def test_comet_deviation_never_exceeds_frozone_phi1(seed):
+    """Proposition 1 with its premise: the Frozone zone is the hull of all zones and the robot
+    heads for its goal (deviations are measured from the start-goal line, as in the proof)."""
+    rng = np.random.default_rng(seed)
+    p = random_problem(rng, n_zones=int(rng.integers(1, 6)), toward_goal=True)
+    hull = Zone(np.concatenate([z.vertices for z in p.zones]))
+    froz = DeviationProblem(p.position, p.velocity, p.goal, p.horizon, (hull,), p.constraint)
+    rc, rf = solve(p), solve(froz)
+    if rc.mode == "avoid" and rf.mode == "avoid":
+        assert abs(rc.phi) <= abs(rf.phi) + 1e-9
+    if rf.mode in ("avoid", "free"):            # Frozone admissible -> CoMet admissible
+        assert rc.mode in ("avoid", "free")
+
+
+@SETTINGS
+@given(seeds)
+def test_result_does_not_depend_on_zone_order(seed):
+    rng = np.random.default_rng(seed)
+    p = random_problem(rng)
+    perm = rng.permutation(len(p.zones))
+    q = DeviationProblem(p.position, p.velocity, p.goal, p.horizon,
+                         tuple(p.zones[i] for i in perm), p.constraint, p.fallback_max_cohesion)
+    a, b = solve(p), solve(q)
+    assert a.mode == b.mode
+    if a.phi is not None:
+        assert a.objective == b.objective or abs(a.objective - b.objective) <= 1e-9
+    if a.mode == "fallback":
+        # same cohesion order; ties could change the chosen index only if cohesions tie
+        assert p.zones[a.zone].cohesion == q.zones[b.zone].cohesion
+
+
+def test_batched_solver_matches_exact():
+    rng = np.random.default_rng(7)
+    for constraint in ("endpoint", "path"):
+        probs = [random_problem(rng, constraint=constraint) for _ in range(400)]
+        out = solve_batch(pack_batch(probs))
+        for i, p in enumerate(probs):
+            r = solve(p)
+            assert MODE_NAMES[out.mode[i]] == r.mode
+            if r.phi is None:
+                assert np.isnan(out.phi[i])
+            else:
+                assert out.phi[i] == r.phi or abs(out.phi[i] - r.phi) <= 1e-9
+                assert (out.zone[i] if r.mode == "fallback" else None) == r.zone or \
+                    out.zone[i] == r.zone
+
+
+def test_batched_doctest():
+    assert doctest.testmod(batched).failed == 0
