@@ -84,7 +84,8 @@ def potentially_freezing_people(robot: RobotState, people: Sequence[Person],
 
 def group_is_potentially_freezing(robot: RobotState, group: Group, params: CometParams) -> bool:
     """CoMet Definition V.1: the rules on the centroid's ``y`` and the mean velocity, with at
-    least one member inside the sensing box (SPEC §4)."""
+    least one member inside the sensing box (SPEC §4).
+    """
     P = to_robot_frame(group.positions, robot)
     if not in_sensing_box(P, params).any():
         return False
