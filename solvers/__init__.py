@@ -33,7 +33,10 @@ _REGISTRY: dict[str, tuple[str, str, str | None]] = {
     "exact": ("comet_opt.solvers.exact", "solve", None),
 }
 #: Solver modules that register more names when imported (each guards its own imports).
-_PLUGIN_MODULES: tuple[str, ...] = ()
+_PLUGIN_MODULES: tuple[str, ...] = (
+    "comet_opt.solvers.miqcp_scip",
+    "comet_opt.solvers.nlp_casadi",
+)
 SOLVER_EXTRAS: dict[str, str | None] = {}
 _loaded: dict[str, Callable[..., DeviationResult]] = {}
 
