@@ -1,0 +1,158 @@
+"""NLP backends of the MPC: casadi ``Opti`` compiled once with ``to_function`` (issue 4).
+
+``ipopt``, ``fatrop`` (``structure_detection: "auto"``) and ``sqpmethod`` with ``qrqp`` or
+``osqp`` solve the problem of :mod:`comet_opt.solvers.mpc_ocp` from the warm start. Variables
+are created stage by stage (``X_0, U_0, X_1, U_1, ...``; in the dual form the hyperplanes of
+stage ``k`` are created beside ``U_k`` and those of stage ``N`` beside ``U_{N-1}``, with their
+constraints written on ``F(X_{N-1}, U_{N-1})``) and every constraint touches one stage only,
+so fatrop detects the structure (NOTES.md: an ``u[k] - u[k-1]`` term would break it; the
+previous control lives in the state instead). Backends never raise on solver failure: the
+status says what happened (``error_on_fail: False``).
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from .mpc_ocp import NREF, NU, NX, OCP, BackendSolution, StageProblem
+
+__all__ = ["NLPBackend", "NLP_BACKENDS"]
+
+NLP_BACKENDS = ("ipopt", "fatrop", "sqpmethod-qrqp", "sqpmethod-osqp")
+
+
+def _solver_options(name: str, ocp: OCP) -> tuple[str, dict]:
+    s = ocp.settings
+    common = {"expand": True, "print_time": False, "error_on_fail": False}
+    if name == "ipopt":
+        return "ipopt", {**common, "ipopt": {
+            "print_level": 0, "sb": "yes", "tol": s.tol, "max_iter": s.max_iter,
+            "max_wall_time": max(s.budget, 1e-3) * 4.0, "acceptable_tol": max(1e-4, s.tol)}}
+    if name == "fatrop":
+        return "fatrop", {**common, "structure_detection": "auto", "debug": False,
+                          "fatrop": {"print_level": 0, "tol": s.tol, "max_iter": s.max_iter}}
+    if name.startswith("sqpmethod-"):
+        qp = name.split("-", 1)[1]
+        if qp == "qrqp":
+            qp_opts = {"print_iter": False, "print_header": False, "print_info": False,
+                       "error_on_fail": False}
+        else:
+            qp_opts = {"error_on_fail": False, "warm_start_primal": True,
+                       "osqp": {"verbose": False, "eps_abs": s.qp_eps, "eps_rel": s.qp_eps,
+                                "polish": s.qp_polish, "max_iter": 10000}}
+        return "sqpmethod", {**common, "qpsol": qp, "qpsol_options": qp_opts,
+                             "convexify_strategy": "eigen-clip", "max_iter": s.max_iter,
+                             "tol_pr": s.tol, "tol_du": s.tol, "print_header": False,
+                             "print_iteration": False, "print_status": False}
+    raise ValueError(f"backend: {name!r} is not an NLP backend ({', '.join(NLP_BACKENDS)})")
+
+
+def _status(name: str, stats: dict) -> tuple[str, bool]:
+    if stats.get("success", False):
+        return "optimal", True
+    rs = str(stats.get("return_status", "")).lower()
+    if "iter" in rs:
+        return "iteration_limit", False
+    if "time" in rs:
+        return "time_limit", False
+    if "infeas" in rs:
+        return "infeasible", False
+    if name == "fatrop" and rs:
+        # fatrop reports an integer code; 1 = maximum iterations in its convention.
+        return ("iteration_limit" if rs == "1" else "numerical_error"), False
+    return "numerical_error", False
+
+
+class NLPBackend:
+    """One compiled NLP backend for a fixed :class:`OCP` (call :meth:`solve`)."""
+
+    def __init__(self, ocp: OCP, name: str) -> None:
+        self.ocp = ocp
+        self.name = name
+        plugin, opts = _solver_options(name, ocp)
+        self._function = self._build(plugin, opts)
+
+    def _build(self, plugin: str, opts: dict) -> ca.Function:
+        ocp, s, N, M = self.ocp, self.ocp.settings, self.ocp.N, self.ocp.M
+        dual = s.formulation == "dual"
+        nv = s.max_vertices
+        opti = ca.Opti()
+        x0 = opti.parameter(NX)
+        REF = opti.parameter(NREF, N)
+        ZP = opti.parameter(ocp.zone_rows, N)
+        X, U, H = [opti.variable(NX)], [], {}
+        for k in range(N):
+            U.append(opti.variable(NU))
+            if dual and k >= 1:
+                H[k] = opti.variable(3 * M)
+            if dual and k == N - 1:
+                H[N] = opti.variable(3 * M)
+            X.append(opti.variable(NX))
+        v_lo, v_hi = ocp.v_bounds
+        prof = ocp.profile
+        J = 0
+        for k in range(N + 1):
+            if k == 0:
+                opti.subject_to(X[0] == x0)
+            if k < N:
+                opti.subject_to(X[k + 1] == ocp.step(X[k], U[k]))
+            if k >= 1:
+                opti.subject_to(opti.bounded(v_lo, X[k][3], v_hi))
+                opti.subject_to(opti.bounded(-prof.max_omega, X[k][4], prof.max_omega))
+                res, lin = ocp.state_terms(X[k], REF[:, k - 1])
+                J += ca.sumsqr(res) + lin
+                if k == N:
+                    J += ca.sumsqr(ocp.terminal_terms(X[k], REF[:, k - 1]))
+            stages = []
+            if not dual and k >= 1:
+                opti.subject_to(ocp.halfspace_g(X[k][:2], ZP[:, k - 1]) >= 0)
+            if dual and 1 <= k < N:
+                stages.append((k, X[k][:2]))
+            if dual and k == N - 1:
+                stages.append((N, ocp.step(X[N - 1], U[N - 1])[:2]))
+            for kk, p in stages:
+                for j in range(M):
+                    a, b = H[kk][3 * j:3 * j + 2], H[kk][3 * j + 2]
+                    opti.subject_to(ca.dot(a, p) - b >= s.zone_margin)
+                    verts = ca.reshape(ZP[2 * nv * j:2 * nv * (j + 1), kk - 1], 2, nv)
+                    opti.subject_to(ca.mtimes(a.T, verts).T - b <= 0)
+                    opti.subject_to(ca.sumsqr(a) <= 1)
+            if k < N:
+                opti.subject_to(opti.bounded(-prof.max_accel, U[k][0], prof.max_accel))
+                opti.subject_to(opti.bounded(-prof.max_alpha, U[k][1], prof.max_alpha))
+                J += ca.sumsqr(ocp.control_terms(X[k], U[k]))
+        opti.minimize(J)
+        opti.solver(plugin, opts)
+        Xs, Us = ca.horzcat(*X), ca.horzcat(*U)
+        ins, outs = [x0, REF, ZP, Xs, Us], [Xs, Us]
+        if dual:
+            Hs = ca.horzcat(*[H[k] for k in range(1, N + 1)])
+            ins.append(Hs)
+            outs.append(Hs)
+        return opti.to_function("mpc_" + self.name.replace("-", "_"), ins, outs)
+
+    def solve(self, problem: StageProblem) -> BackendSolution:
+        """Solve one :class:`StageProblem`; never raises on solver failure."""
+        args = [problem.x0, problem.REF, problem.ZP, np.asarray(problem.X_guess).T,
+                np.asarray(problem.U_guess).T]
+        if self.ocp.settings.formulation == "dual":
+            args.append(np.asarray(problem.H_guess).T)
+        t0 = time.perf_counter()
+        try:
+            out = self._function(*args)
+        except RuntimeError as exc:  # casadi raises RuntimeError on evaluation errors
+            return BackendSolution(np.asarray(problem.X_guess), np.asarray(problem.U_guess),
+                                   "error", False, time.perf_counter() - t0, None, str(exc))
+        elapsed = time.perf_counter() - t0
+        stats = self._function.stats()
+        status, ok = _status(self.name, stats)
+        X = np.asarray(out[0]).T
+        U = np.asarray(out[1]).T
+        Hs = np.asarray(out[2]).T if len(out) > 2 else None
+        if ok and not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+            status, ok = "numerical_error", False
+        return BackendSolution(X, U, status, ok, elapsed, stats.get("iter_count"),
+                               str(stats.get("return_status", "")), Hs)

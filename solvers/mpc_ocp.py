@@ -1,0 +1,298 @@
+"""The optimal control problem behind the unicycle MPC, shared by every backend (issue 4).
+
+Stage ``k = 0 .. N`` of the horizon has the augmented state
+``X_k = (x, y, theta, v, omega, a_prev, alpha_prev)`` (the model state of
+:class:`comet_opt.models.Unicycle` plus the control applied in the previous interval) and, for
+``k < N``, the control ``U_k = (a, alpha)``. Carrying the previous control in the state keeps
+every term stage-local, as fatrop's structure detection needs (NOTES.md, "Optimisation"):
+
+    X_{k+1} = (F(X_k[:5], U_k), U_k)
+
+Cost (all terms least squares except the progress reward, so RTI can use Gauss-Newton)::
+
+    J = sum_{k=1..N} [ w_p |p_k - r_k|^2                       (track the reference path)
+                     + w_h |(|e_k| cos th_k, |e_k| sin th_k) - e_k|^2   (heading along it)
+                     + w_v (v_k - vref_k)^2 + w_om omega_k^2
+                     - w_prog e_k . p_k ]                        (reward progress along e_k)
+      + w_T |p_N - r_N|^2
+      + sum_{k=0..N-1} [ w_a a_k^2 + w_al alpha_k^2
+                       + w_j ((a_k - a_{k-1}) / dt)^2 + w_ja ((alpha_k - alpha_{k-1}) / dt)^2 ]
+
+where ``r_k`` is the reference point at stage ``k``, ``e_k`` the unit tangent of the reference
+path there scaled by a taper that vanishes at the goal, and ``vref_k`` the reference speed
+(see :func:`comet_opt.solvers.mpc.reference_path`). Constraints, stage-wise:
+``v_min <= v_k <= max_v``, ``|omega_k| <= max_omega`` (``k >= 1``), ``|a_k| <= max_accel``,
+``|alpha_k| <= max_alpha`` and the zone constraints of the chosen formulation:
+
+* ``halfspace`` (convex): for zone ``j`` at stage ``k`` one separating half-space
+  ``n_jk . p_k >= c_jk`` chosen from the warm start (``comet_opt.solvers.mpc.select_halfspaces``);
+* ``dual`` (exact, non-convex): hyperplane variables ``(a_jk, b_jk)`` per zone and stage with
+  ``a_jk . p_k - b_jk >= margin``, ``a_jk . w - b_jk <= 0`` for every vertex ``w`` of the zone,
+  ``|a_jk|^2 <= 1``: the point keeps distance ``>= margin`` from the zone iff such a hyperplane
+  exists (separating-hyperplane theorem), with no choice made in advance.
+
+Parameters are packed per stage: ``REF`` (6 x N, columns ``k = 1..N``:
+``r_x, r_y, e_x, e_y, |e|, vref``) and ``ZP`` (rows x N; halfspace: ``n_x, n_y, c`` per zone;
+dual: the zone's vertices ``w_x, w_y`` padded to ``max_vertices``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import casadi as ca
+
+from comet_opt.models.profiles import RobotProfile
+from comet_opt.models.unicycle import Unicycle
+
+__all__ = ["MPCWeights", "MPCSettings", "NX", "NU", "NREF", "FORMULATIONS", "OCP",
+           "StageProblem", "BackendSolution", "rollout_function"]
+
+NX = 7
+NU = 2
+NREF = 6
+FORMULATIONS = ("halfspace", "dual")
+
+
+def _check_number(obj, name: str, *, positive: bool = False, minimum: float | None = None):
+    val = getattr(obj, name)
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+        raise ValueError(f"{name}: must be a finite number, got {val!r}")
+    if positive and val <= 0:
+        raise ValueError(f"{name}: must be > 0, got {val!r}")
+    if minimum is not None and val < minimum:
+        raise ValueError(f"{name}: must be >= {minimum}, got {val!r}")
+    object.__setattr__(obj, name, float(val))
+
+
+@dataclass(frozen=True)
+class MPCWeights:
+    """Cost weights of the MPC (module docstring; SI units, all >= 0)."""
+
+    position: float = 1.0
+    terminal: float = 5.0
+    heading: float = 0.3
+    speed: float = 0.5
+    omega: float = 0.05
+    progress: float = 0.2
+    accel: float = 0.2
+    alpha: float = 0.05
+    jerk: float = 0.01
+    jerk_angular: float = 0.005
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            _check_number(self, f.name, minimum=0.0)
+        if self.accel <= 0 or self.alpha <= 0:
+            raise ValueError("accel/alpha weights: must be > 0 (they keep the QP strictly "
+                             "convex)")
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Settings of :class:`comet_opt.solvers.mpc.MPCController`, validated once.
+
+    Attributes
+    ----------
+    N : int
+        Horizon length (stages), default 20.
+    dt : float
+        Stage step (s), default 0.1: the horizon covers ``N dt = 2 s``.
+    backend : str
+        One of :func:`comet_opt.solvers.mpc.available_backends` (``sqpmethod`` means
+        ``sqpmethod-qrqp``).
+    formulation : {"halfspace", "dual"}
+        Zone constraints (module docstring). RTI backends support ``halfspace`` only.
+    weights : MPCWeights
+    time_budget : float or None
+        Largest accepted backend solve time per step (s); a slower solve is discarded and the
+        safe braking command is sent instead. ``None``: ``dt``.
+    tol : float
+        NLP tolerance (ipopt ``tol``, fatrop ``tol``, sqpmethod ``tol_pr``/``tol_du``).
+    max_iter : int
+        NLP iteration limit (sqpmethod: SQP iterations).
+    qp_eps : float
+        osqp ``eps_abs = eps_rel`` (for ``rti-osqp`` and ``sqpmethod-osqp``).
+    qp_polish : bool
+        osqp solution polishing.
+    rti_iterations : int
+        QPs per step for RTI backends (1 = real-time iteration; more = Gauss-Newton SQP).
+    max_zones : int
+        Zones constrained per stage (the nearest forbidden ones); fixed at compile time.
+    max_vertices : int
+        Vertices per zone in the ``dual`` form; larger zones are replaced by a containing
+        ``max_vertices``-gon (conservative).
+    zone_margin : float
+        Required clearance from every forbidden zone (m) in both formulations; zones are
+        already inflated by robot and person radius (SPEC §5).
+    v_min : float
+        Smallest speed (m/s); 0 forbids reversing.
+    preferred_speed : float or None
+        Cruise speed of the reference (m/s); ``None``: the profile's ``max_v``.
+    goal_tolerance : float
+        Within this distance of the goal (free mode) the reference brings the robot to rest (m).
+    deviation_length : float
+        Smallest length of the reference leg along the CoMet deviated direction (m).
+    integrator : {"rk4", "exact"}
+        Discretisation of the model inside the MPC.
+    """
+
+    N: int = 20
+    dt: float = 0.1
+    backend: str = "fatrop"
+    formulation: str = "halfspace"
+    weights: MPCWeights = field(default_factory=MPCWeights)
+    time_budget: float | None = None
+    tol: float = 1e-6
+    max_iter: int = 100
+    qp_eps: float = 1e-5
+    qp_polish: bool = True
+    rti_iterations: int = 1
+    max_zones: int = 10
+    max_vertices: int = 16
+    zone_margin: float = 0.02
+    v_min: float = 0.0
+    preferred_speed: float | None = None
+    goal_tolerance: float = 0.1
+    deviation_length: float = 1.0
+    integrator: str = "rk4"
+
+    def __post_init__(self) -> None:
+        for name, lo in (("N", 1), ("max_iter", 1), ("rti_iterations", 1), ("max_zones", 0),
+                         ("max_vertices", 3)):
+            val = getattr(self, name)
+            if isinstance(val, bool) or int(val) != val or val < lo:
+                raise ValueError(f"{name}: must be an integer >= {lo}, got {val!r}")
+            object.__setattr__(self, name, int(val))
+        for name in ("dt", "tol", "qp_eps", "deviation_length"):
+            _check_number(self, name, positive=True)
+        for name in ("zone_margin", "goal_tolerance"):
+            _check_number(self, name, minimum=0.0)
+        _check_number(self, "v_min")
+        for name in ("time_budget", "preferred_speed"):
+            if getattr(self, name) is not None:
+                _check_number(self, name, positive=True)
+        if not isinstance(self.weights, MPCWeights):
+            raise ValueError("weights: must be an MPCWeights")
+        if self.formulation not in FORMULATIONS:
+            raise ValueError(f"formulation: must be one of {FORMULATIONS}, "
+                             f"got {self.formulation!r}")
+        if self.integrator not in ("rk4", "exact"):
+            raise ValueError(f"integrator: must be 'rk4' or 'exact', got {self.integrator!r}")
+        if not isinstance(self.backend, str):
+            raise ValueError("backend: must be a backend name")
+
+    @property
+    def budget(self) -> float:
+        """The effective time budget (s)."""
+        return self.dt if self.time_budget is None else self.time_budget
+
+
+@dataclass(frozen=True)
+class OCP:
+    """The symbolic building blocks of the problem for one profile and settings."""
+
+    profile: RobotProfile
+    settings: MPCSettings
+
+    @property
+    def N(self) -> int:
+        return self.settings.N
+
+    @property
+    def M(self) -> int:
+        return self.settings.max_zones
+
+    @property
+    def zone_rows(self) -> int:
+        """Rows of ``ZP`` per stage."""
+        if self.settings.formulation == "halfspace":
+            return 3 * self.M
+        return 2 * self.settings.max_vertices * self.M
+
+    @property
+    def model(self) -> Unicycle:
+        return Unicycle(self.settings.dt, self.settings.integrator)
+
+    @property
+    def v_bounds(self) -> tuple[float, float]:
+        return (max(self.settings.v_min, -self.profile.max_v), self.profile.max_v)
+
+    def step(self, x, u):
+        """Augmented dynamics ``X_{k+1} = (F(X_k[:5], U_k), U_k)``."""
+        return ca.vertcat(self.model.step(x[:5], u), u)
+
+    def state_terms(self, x, ref):
+        """Residuals and linear term of stage ``k >= 1`` with reference column ``ref``."""
+        w = self.settings.weights
+        p = x[:2]
+        res = ca.vertcat(
+            math.sqrt(w.position) * (p - ref[0:2]),
+            math.sqrt(w.heading) * (ref[4] * ca.cos(x[2]) - ref[2]),
+            math.sqrt(w.heading) * (ref[4] * ca.sin(x[2]) - ref[3]),
+            math.sqrt(w.speed) * (x[3] - ref[5]),
+            math.sqrt(w.omega) * x[4],
+        )
+        lin = -w.progress * (ref[2] * p[0] + ref[3] * p[1])
+        return res, lin
+
+    def control_terms(self, x, u):
+        """Residuals of the control of stage ``k`` (acceleration and jerk)."""
+        w = self.settings.weights
+        dt = self.settings.dt
+        return ca.vertcat(math.sqrt(w.accel) * u[0], math.sqrt(w.alpha) * u[1],
+                          math.sqrt(w.jerk) * (u[0] - x[5]) / dt,
+                          math.sqrt(w.jerk_angular) * (u[1] - x[6]) / dt)
+
+    def terminal_terms(self, x, ref):
+        return math.sqrt(self.settings.weights.terminal) * (x[:2] - ref[0:2])
+
+    def halfspace_g(self, p, zp):
+        """``n_j . p - c_j`` for every zone slot ``j`` (>= 0 required)."""
+        return ca.vertcat(*[zp[3 * j] * p[0] + zp[3 * j + 1] * p[1] - zp[3 * j + 2]
+                            for j in range(self.M)])
+
+
+@dataclass
+class StageProblem:
+    """One MPC problem as handed to a backend (numeric parameters and warm start).
+
+    ``x0`` (7,), ``REF`` (6, N), ``ZP`` (zone rows, N), ``X_guess`` (N + 1, 7),
+    ``U_guess`` (N, 2) and, for the dual form, ``H_guess`` (N, 3 M): hyperplanes
+    ``(a_x, a_y, b)`` per zone slot for stages ``1..N``.
+    """
+
+    x0: object
+    REF: object
+    ZP: object
+    X_guess: object
+    U_guess: object
+    H_guess: object = None
+
+
+@dataclass
+class BackendSolution:
+    """What a backend returns: the plan and an honest status.
+
+    ``status`` is ``optimal`` (NLP converged), ``solved`` (RTI: the QPs of this step were
+    solved; not a converged NLP), ``iteration_limit``, ``time_limit``, ``infeasible``,
+    ``numerical_error`` or ``error``; ``success`` is True only for the first two.
+    """
+
+    X: object
+    U: object
+    status: str
+    success: bool
+    solve_time: float
+    iterations: int | None = None
+    message: str = ""
+    H: object = None
+
+
+def rollout_function(ocp: OCP) -> ca.Function:
+    """Compiled rollout ``(X_0 (7,), U (2, N)) -> X_1..X_N (7, N)`` of the augmented model."""
+    x = ca.SX.sym("x", NX)
+    u = ca.SX.sym("u", NU)
+    F = ca.Function("F", [x, u], [ocp.step(x, u)])
+    return F.mapaccum("rollout", ocp.N)
