@@ -341,3 +341,17 @@ class SyntheticSource:
             frame, truth = self.scene.render(k / self.fps)
             self.truths.append(truth)
             yield frame
+
+
+def demo_scene(n_frames: int = 60, fps: float = 15.0) -> SyntheticSource:
+    """A small demo: a walking pair talking to each other, a crossing walker, a static trio."""
+    people = [
+        SyntheticPerson(1, (4.0, 1.6), (0.0, -0.6), face_yaw=-math.pi / 2 + 0.6),
+        SyntheticPerson(2, (4.0, 2.3), (0.0, -0.6), face_yaw=-math.pi / 2 - 0.6),
+        SyntheticPerson(3, (6.0, -2.0), (0.0, 0.8)),
+        SyntheticPerson(4, (7.0, -0.8), face_yaw=math.pi),
+        SyntheticPerson(5, (7.4, -0.2), face_yaw=math.pi),
+        SyntheticPerson(6, (7.6, -0.9), face_yaw=math.pi),
+    ]
+    scene = SyntheticScene(people, robot_velocity=(0.2, 0.0))
+    return SyntheticSource(scene, fps, n_frames)
