@@ -36,6 +36,8 @@ _REGISTRY: dict[str, tuple[str, str, str | None]] = {
 _PLUGIN_MODULES: tuple[str, ...] = (
     "comet_opt.solvers.miqcp_scip",
     "comet_opt.solvers.nlp_casadi",
+    "comet_opt.solvers.halfspace_qp",
+    "comet_opt.solvers.qp_osqp_",
 )
 SOLVER_EXTRAS: dict[str, str | None] = {}
 _loaded: dict[str, Callable[..., DeviationResult]] = {}
