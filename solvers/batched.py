@@ -146,7 +146,14 @@ def solve_batch(batch: PackedBatch) -> BatchResult:
     if batch.path:
         m = batch.valid[..., None] & (d2 <= (r * r)[:, None, None] * (1 + 1e-12)) & (d2 > 1e-24)
         parts.append(np.where(m, np.arctan2(rel[..., 1], rel[..., 0]), np.nan).reshape(B, -1))
-    cuts = _wrap(np.concatenate(parts, axis=1) - alpha0[:, None])
+    cuts = np.concatenate(parts, axis=1)
+    # compact: move the real cuts to the front and drop the columns no problem uses
+    valid_cut = np.isfinite(cuts)
+    k_max = int(valid_cut.sum(axis=1).max()) if cuts.size else 0
+    if k_max < cuts.shape[1]:
+        order = np.argsort(~valid_cut, axis=1, kind="stable")[:, :k_max]
+        cuts = np.take_along_axis(cuts, order, axis=1)
+    cuts = _wrap(cuts - alpha0[:, None])
     phis = np.concatenate([np.zeros((B, 1)), np.where(has_goal, phi_g, 0.0)[:, None], cuts],
                           axis=1)                                     # (B, T)
     finite = np.isfinite(phis)
@@ -154,14 +161,19 @@ def solve_batch(batch: PackedBatch) -> BatchResult:
     a = alpha0[:, None] + phis
     U = np.stack([np.cos(a), np.sin(a)], axis=-1)                     # (B, T, 2)
     # endpoint membership (closed and open) of every test point in every zone
-    AP = np.einsum("bzek,btk->bzet", batch.A, c[:, None, :] + r[:, None, None] * U)
-    Smax = (AP - batch.b[..., None]).max(axis=2)                      # (B, Z, T)
+    Px = (c[:, 0:1] + r[:, None] * U[..., 0])[:, None, None, :]       # (B, 1, 1, T)
+    Py = (c[:, 1:2] + r[:, None] * U[..., 1])[:, None, None, :]
+    S = batch.A[..., 0, None] * Px
+    S += batch.A[..., 1, None] * Py
+    S -= batch.b[..., None]
+    Smax = S.max(axis=2)                                              # (B, Z, T)
     inside = (Smax <= tol[:, None, None]) & batch.valid[..., None]
     if not batch.path:
         blocked = (Smax < -tol[:, None, None]) & batch.valid[..., None]
     else:
         num = (batch.b - np.einsum("bzek,bk->bze", batch.A, c))[..., None]   # (B, Z, E, 1)
-        den = np.einsum("bzek,btk->bzet", batch.A, U)
+        den = batch.A[..., 0, None] * U[:, None, None, :, 0]
+        den += batch.A[..., 1, None] * U[:, None, None, :, 1]
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = num / den
         up = np.where(den > 1e-15, ratio, np.inf).min(axis=2)
