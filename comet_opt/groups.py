@@ -13,8 +13,9 @@ Rules (``params.rule``):
 * ``heading`` — ``paper`` plus a bound on the heading difference of moving pairs,
   ``|angle(v_i, v_j)| <= max_heading_diff``.
 
-(A persistence rule over a time window needs state across frames; see
-:mod:`comet_opt.group_tracking` where it is implemented.)
+* ``persistent`` — needs state across frames: :class:`comet_opt.group_tracking.GroupTracker`
+  smooths the per-frame ``heading`` decisions over a window. Called on one frame,
+  :func:`classify_groups` applies its per-frame base rule, ``heading``.
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def compatibility_distances(P: np.ndarray, V: np.ndarray, params: CometParams) -
     both_moving = ~static[:, None] & ~static[None]
     ok = D <= params.gamma
     ok &= both_static | (both_moving & (D >= Dq))                     # eq. 6, SPEC §2 choice
-    if params.rule == "heading":
+    if params.rule in ("heading", "persistent"):
         h = np.arctan2(V[:, 1], V[:, 0])
         dh = np.abs((h[:, None] - h[None] + np.pi) % (2 * np.pi) - np.pi)
         ok &= both_static | (dh <= params.max_heading_diff)
