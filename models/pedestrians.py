@@ -159,7 +159,7 @@ class ZoneForecast:
                 A[k, j, :m], b[k, j, :m] = z.A, z.b
                 A[k, j, m:], b[k, j, m:] = z.A[0], z.b[0]
                 V[k, j, :m] = z.vertices
-                W[k, j, :m] = np.roll(z.vertices, -1, axis=0)
+                W[k, j, :m] = z.vertices[(np.arange(m) + 1) % m]
                 V[k, j, m:] = z.vertices[0]
                 W[k, j, m:] = z.vertices[0]
         coh = tuple(z.cohesion for z in stages[0]) if S else ()

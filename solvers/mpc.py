@@ -67,6 +67,7 @@ from .mpc_ocp import (
     NX,
     OCP,
     BackendSolution,
+    BufferedFunction,
     MPCSettings,
     MPCWeights,
     StageProblem,
@@ -398,8 +399,11 @@ class MPCController:
         self.backend_name = ALIASES.get(self.settings.backend, self.settings.backend)
         self.ocp = OCP(self.profile, self.settings)
         self.backend = make_backend(self.backend_name, self.profile, self.settings)
-        self._roll = rollout_function(self.ocp)
+        self._roll = BufferedFunction(rollout_function(self.ocp))
         self._model = Unicycle(self.settings.dt, self.settings.integrator)
+        # Unused zone slots hold a tiny triangle far behind the robot (dual form only).
+        tri = Zone(0.05 * np.array([[1.0, 0.0], [-0.5, 0.87], [-0.5, -0.87]]))
+        self._dummy = (tri.A, tri.b, tri.vertices, np.roll(tri.vertices, -1, axis=0))
         #: The last problem handed to the backend (for comparisons against other backends).
         self.last_problem: StageProblem | None = None
         self.reset()
@@ -439,7 +443,6 @@ class MPCController:
         s, N, M = self.settings, self.settings.N, self.settings.max_zones
         dual = s.formulation == "dual"
         nv = s.max_vertices
-        # Dummy far-away triangle behind the robot for unused slots (dual form only).
         back = x0[:2] - 100.0 * np.array([math.cos(x0[2]), math.sin(x0[2])])
         chosen: list[int] = []
         if f is not None and M > 0:
@@ -454,11 +457,10 @@ class MPCController:
         V = np.zeros((N, M, E, 2))
         W = np.zeros((N, M, E, 2))
         used = np.zeros((N, M), dtype=bool)
-        tri = back + 0.05 * np.array([[1.0, 0.0], [-0.5, 0.87], [-0.5, -0.87]])
-        tri_z = Zone(tri)
-        A[:], b[:] = tri_z.A[[0, 1, 2] + [0] * (E - 3)], tri_z.b[[0, 1, 2] + [0] * (E - 3)]
-        V[:] = tri_z.vertices[[0, 1, 2] + [0] * (E - 3)]
-        W[:] = tri_z.vertices[[1, 2, 0] + [0] * (E - 3)]
+        tA, tb, tV, tW = self._dummy
+        idx = [0, 1, 2] + [0] * (E - 3)
+        A[:], b[:] = tA[idx], (tb + tA @ back)[idx]
+        V[:], W[:] = tV[idx] + back, tW[idx] + back
         for slot, j in enumerate(chosen):
             act = f.active[1:, j]
             A[act, slot], b[act, slot] = f.A[1:, j][act], f.b[1:, j][act]
@@ -523,7 +525,7 @@ class MPCController:
             U_guess = np.vstack([self._U[1:], np.zeros((1, NU))])
         else:
             U_guess = np.zeros((N, NU))
-        X_guess = np.vstack([x0[None], np.asarray(self._roll(x0, U_guess.T)).T])
+        X_guess = np.vstack([x0[None], self._roll(x0, U_guess.T)[0].T])
         REF = reference_path(state, obs.goal, dev, s, prof)
         forecast = self._forecast(obs)
         ZP, H_guess, chosen = self._zone_parameters(forecast, X_guess, allowed, x0)

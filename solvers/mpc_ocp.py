@@ -42,12 +42,13 @@ import math
 from dataclasses import dataclass, field, fields
 
 import casadi as ca
+import numpy as np
 
 from comet_opt.models.profiles import RobotProfile
 from comet_opt.models.unicycle import Unicycle
 
 __all__ = ["MPCWeights", "MPCSettings", "NX", "NU", "NREF", "FORMULATIONS", "OCP",
-           "StageProblem", "BackendSolution", "rollout_function"]
+           "StageProblem", "BackendSolution", "rollout_function", "BufferedFunction"]
 
 NX = 7
 NU = 2
@@ -295,4 +296,37 @@ def rollout_function(ocp: OCP) -> ca.Function:
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
     F = ca.Function("F", [x, u], [ocp.step(x, u)])
-    return F.mapaccum("rollout", ocp.N)
+    return F.mapaccum("rollout", ocp.N).expand()
+
+
+class BufferedFunction:
+    """Evaluate a casadi ``Function`` on preallocated numpy buffers (no DM conversions).
+
+    Converting casadi ``DM`` outputs to numpy costs more than evaluating the function itself
+    here (hundreds of microseconds for a 240 x 40 Jacobian); ``Function.buffer()`` lets casadi
+    read and write numpy memory directly. Inputs and outputs are dense, column-major.
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        self._buf, self._trigger = function.buffer()
+        self._ins = [np.zeros(function.size1_in(i) * function.size2_in(i))
+                     for i in range(function.n_in())]
+        self._outs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
+        self._shapes = [(function.size1_out(i), function.size2_out(i))
+                        for i in range(function.n_out())]
+        for i, a in enumerate(self._ins):
+            if function.nnz_in(i) != a.size:
+                raise ValueError(f"input {i} of {function.name()} must be dense")
+            self._buf.set_arg(i, memoryview(a))
+        for i, o in enumerate(self._outs):
+            if o.size != self._shapes[i][0] * self._shapes[i][1]:
+                raise ValueError(f"output {i} of {function.name()} must be dense")
+            self._buf.set_res(i, memoryview(o))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for dst, a in zip(self._ins, args, strict=True):
+            dst[:] = np.asarray(a, dtype=float).reshape(-1, order="F")
+        self._trigger()
+        return [o.reshape(s, order="F").copy() for o, s in zip(self._outs, self._shapes,
+                                                               strict=True)]

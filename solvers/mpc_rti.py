@@ -26,7 +26,16 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from .mpc_ocp import NREF, NU, NX, OCP, BackendSolution, StageProblem, rollout_function
+from .mpc_ocp import (
+    NREF,
+    NU,
+    NX,
+    OCP,
+    BackendSolution,
+    BufferedFunction,
+    StageProblem,
+    rollout_function,
+)
 
 __all__ = ["RTIBackend", "RTI_BACKENDS"]
 
@@ -54,32 +63,24 @@ class RTIBackend:
         x0 = ca.SX.sym("x0", NX)
         Uf = ca.SX.sym("U", NU * N)
         REF = ca.SX.sym("REF", NREF, N)
-        ZP = ca.SX.sym("ZP", ocp.zone_rows, N)
         xs = [x0]
-        res, lin, gs_v, gs_w, gs_z = [], 0, [], [], []
+        res, lin = [], 0
         for k in range(N):
             u = Uf[NU * k:NU * (k + 1)]
             res.append(ocp.control_terms(xs[k], u))
             xs.append(ocp.step(xs[k], u))
-            x = xs[k + 1]
-            r, lk = ocp.state_terms(x, REF[:, k])
+            r, lk = ocp.state_terms(xs[k + 1], REF[:, k])
             res.append(r)
             lin += lk
-            gs_v.append(x[3])
-            gs_w.append(x[4])
-            if M:
-                gs_z.append(ocp.halfspace_g(x[:2], ZP[:, k]))
         res.append(ocp.terminal_terms(xs[N], REF[:, N - 1]))
         r = ca.vertcat(*res)
-        g = ca.vertcat(*gs_v, *gs_w, *gs_z)
-        Jr = ca.jacobian(r, Uf)
-        H = 2 * ca.mtimes(Jr.T, Jr)
-        grad = 2 * ca.mtimes(Jr.T, r) + ca.gradient(lin, Uf)
-        G = ca.jacobian(g, Uf)
-        X = ca.horzcat(*xs)
-        self._lin = ca.Function("mpc_rti_lin", [x0, Uf, REF, ZP],
-                                [ca.densify(H), ca.densify(grad), ca.densify(G),
-                                 ca.densify(g), X])
+        X = ca.horzcat(*xs[1:])
+        Y = ca.vertcat(X[3, :].T, X[4, :].T, X[0, :].T, X[1, :].T)     # v, omega, p_x, p_y
+        # Only first derivatives in casadi; products (Gauss-Newton Hessian, zone rows) in numpy.
+        self._lin = BufferedFunction(ca.Function(
+            "mpc_rti_lin", [x0, Uf, REF],
+            [r, ca.densify(ca.jacobian(r, Uf)), ca.densify(ca.gradient(lin, Uf)), Y,
+             ca.densify(ca.jacobian(Y, Uf))]))
         v_lo, v_hi = ocp.v_bounds
         self._lbg = np.concatenate([np.full(N, v_lo), np.full(N, -prof.max_omega),
                                     np.zeros(M * N)])
@@ -94,11 +95,11 @@ class RTIBackend:
         self._P_pat = P_pat
         self._P_rows = P_pat.indices.copy()
         self._P_cols = np.repeat(np.arange(n), np.diff(P_pat.indptr))
-        m = g.shape[0]
+        m = 2 * N + M * N
         self._A_pat = sp.csc_matrix(np.vstack([np.ones((m, n)), np.eye(n)]))
         self._m = m
         self._n = n
-        self._roll = rollout_function(ocp)
+        self._roll = BufferedFunction(rollout_function(ocp))
 
     def _solve_qp(self, H, q, G, lg, ug, lu, uu):
         """One QP; returns (dU or None, iterations, message)."""
@@ -127,11 +128,11 @@ class RTIBackend:
             A.data = Ax.copy()
             self._osqp = osqp.OSQP()
             self._osqp.setup(P, q, A, lo, hi, verbose=False, eps_abs=s.qp_eps,
-                             eps_rel=s.qp_eps, polish=s.qp_polish, max_iter=10000,
+                             eps_rel=s.qp_eps, polishing=s.qp_polish, max_iter=10000,
                              warm_starting=True)
         else:
             self._osqp.update(q=q, l=lo, u=hi, Px=Px, Ax=Ax)
-        r = self._osqp.solve()
+        r = self._osqp.solve(raise_error=False)
         status = str(r.info.status)
         if status in ("solved", "solved inaccurate") and r.x is not None and \
                 np.all(np.isfinite(r.x)):
@@ -146,12 +147,20 @@ class RTIBackend:
         t0 = time.perf_counter()
         its = 0
         msg = ""
+        zp = np.asarray(problem.ZP, dtype=float).reshape(self.ocp.M, 3, N)
+        nrm, cz = zp[:, :2, :], zp[:, 2, :]                     # (M, 2, N), (M, N)
         for _ in range(self.ocp.settings.rti_iterations):
-            H, q, G, g, _X = self._lin(x0, U, problem.REF, problem.ZP)
-            H = np.asarray(H) + self._eps
-            q = np.asarray(q).reshape(-1)
-            G = np.asarray(G)
-            g = np.asarray(g).reshape(-1)
+            r, Jr, glin, Y, JY = self._lin(x0, U, problem.REF)
+            r = r.reshape(-1)
+            H = 2.0 * (Jr.T @ Jr) + self._eps
+            q = 2.0 * (Jr.T @ r) + glin.reshape(-1)
+            Y = Y.reshape(-1)
+            P = Y[2 * N:].reshape(2, N)                          # p_x, p_y per stage
+            JP = JY[2 * N:].reshape(2, N, -1)
+            gz = np.einsum("min,in->mn", nrm, P) - cz            # (M, N)
+            Gz = np.einsum("min,inj->nmj", nrm, JP).reshape(N * self.ocp.M, -1)
+            G = np.vstack([JY[:2 * N], Gz])
+            g = np.concatenate([Y[:2 * N], gz.T.reshape(-1)])
             dU, it, msg = self._solve_qp(H, q, G, self._lbg - g, self._ubg - g,
                                          self._lbu - U, self._ubu - U)
             its += it
@@ -166,5 +175,5 @@ class RTIBackend:
         return BackendSolution(X, U.reshape(N, NU), "solved", True, elapsed, its, msg)
 
     def _rollout(self, x0, U) -> np.ndarray:
-        Xs = np.asarray(self._roll(x0, U.reshape(-1, NU).T))
+        Xs = self._roll(x0, U.reshape(-1, NU).T)[0]
         return np.vstack([x0[None], Xs.T])

@@ -1,0 +1,333 @@
+"""Unicycle MPC (issue 4): closed loops on a simulated unicycle, limits, zones, smooth stops,
+backend agreement and failure handling.
+
+Per-backend tolerances on the first control ``(v, omega)`` against ipopt converged to
+``tol = 1e-10`` on the same problem (same half-spaces, same warm start), stated here and in
+``docs/mpc.md``:
+
+* ipopt, fatrop, sqpmethod-qrqp at the default ``tol = 1e-6``: 1e-5;
+* sqpmethod-osqp (``qp_eps = 1e-5``, polished): 1e-4;
+* rti-daqp / rti-osqp converged (``rti_iterations = 30``): 1e-5 / 1e-4;
+* rti-daqp / rti-osqp, one real-time iteration: **expected to differ**, up to 2e-2 from a cold
+  start (one Gauss-Newton step); the benchmark reports the closed-loop figure.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from comet_opt.models import Unicycle, get_profile
+from comet_opt.solvers.exact import solve as exact_solve
+from comet_opt.solvers.mpc import (
+    BACKENDS,
+    Command,
+    MPCController,
+    MPCObservation,
+    MPCSettings,
+    available_backends,
+    enforce_limits,
+    reference_path,
+)
+from comet_opt.solvers.problem import DeviationProblem, DeviationResult, Zone
+
+DT = 0.1
+EPS = 1e-9
+
+
+def box(cx, cy, hx, hy):
+    return np.array([[cx - hx, cy - hy], [cx + hx, cy - hy], [cx + hx, cy + hy],
+                     [cx - hx, cy + hy]])
+
+
+def deviation(x, goal, zones, t_h=2.0, speed=0.46):
+    """CoMet's deviation for the robot state ``x`` (exact solver, path constraint)."""
+    v = speed * np.array([math.cos(x[2]), math.sin(x[2])])
+    return exact_solve(DeviationProblem(x[:2], v, goal, t_h, tuple(zones), constraint="path"))
+
+
+def closed_loop(ctrl, zones, vels, goal, steps, start=(0.0, 0.0, 0.0, 0.0, 0.0),
+                planner=True, fixed_deviation=None):
+    """Run the controller on a simulated unicycle; zones move with ``vels``.
+
+    The simulator ramps the speeds linearly to each command over ``dt`` (exact integration
+    in 5 sub-steps), which is what the MPC's model assumes.
+    """
+    sim = Unicycle(DT / 5, "exact")
+    x = np.array(start, dtype=float)
+    vels = np.asarray(vels, dtype=float).reshape(-1, 2)
+    log = {"x": [x.copy()], "cmd": [], "depth": []}
+    for i in range(steps):
+        cur = [Zone(z.vertices + vels[j] * i * DT, z.cohesion) for j, z in enumerate(zones)]
+        if callable(fixed_deviation):
+            dev = fixed_deviation(x)
+        elif fixed_deviation is not None:
+            dev = fixed_deviation
+        else:
+            dev = deviation(x, goal, cur) if planner else None
+        cmd = ctrl.step(MPCObservation(x, goal, dev, cur, vels))
+        a, al = (cmd.v - x[3]) / DT, (cmd.omega - x[4]) / DT
+        for _ in range(5):
+            x = sim.step(x, [a, al])
+        x[3], x[4] = cmd.v, cmd.omega
+        t = (i + 1) * DT
+        log["x"].append(x.copy())
+        log["cmd"].append(cmd)
+        log["depth"].append([float(np.max(z.A @ x[:2] - z.b - z.A @ (vels[j] * t)))
+                             for j, z in enumerate(zones)])
+        if np.hypot(*(x[:2] - goal)) < 0.15 and abs(x[3]) < 0.02:
+            break
+    log["x"] = np.array(log["x"])
+    log["depth"] = np.array(log["depth"]).reshape(len(log["cmd"]), len(zones))
+    return log
+
+
+def assert_within_limits(log, profile):
+    X = log["x"]
+    v, w = X[:, 3], X[:, 4]
+    assert np.all(np.isfinite(X))
+    assert np.all(v <= profile.max_v + EPS) and np.all(v >= -EPS)
+    assert np.all(np.abs(w) <= profile.max_omega + EPS)
+    assert np.all(np.abs(np.diff(v)) <= profile.max_accel * DT + EPS)
+    assert np.all(np.abs(np.diff(w)) <= profile.max_alpha * DT + EPS)
+
+
+@pytest.fixture(scope="module")
+def static_scene():
+    zones = [Zone(box(1.5, 0.2, 0.4, 0.5), 4.0), Zone(box(3.0, -0.6, 0.4, 0.5), 2.0)]
+    return zones, np.zeros((2, 2)), np.array([5.0, 0.0])
+
+
+def test_all_backends_available():
+    assert available_backends() == list(BACKENDS)
+
+
+@pytest.mark.parametrize("backend", ["rti-daqp", "fatrop"])
+def test_closed_loop_static_scene_reaches_goal_safely(static_scene, backend):
+    zones, vels, goal = static_scene
+    prof = get_profile("turtlebot4")
+    ctrl = MPCController(prof, MPCSettings(backend=backend, time_budget=1.0))
+    log = closed_loop(ctrl, zones, vels, goal, 200)
+    assert np.hypot(*(log["x"][-1, :2] - goal)) < 0.15, "goal not reached in 20 s"
+    assert_within_limits(log, prof)
+    assert log["depth"].min() >= 0.0, "entered a forbidden zone"
+    assert not any(c.fallback for c in log["cmd"])
+
+
+def test_closed_loop_moving_group_on_burger():
+    # A group crossing the robot's path from the left, and a standing one near the goal.
+    zones = [Zone(box(1.6, 1.6, 0.5, 0.4), 3.0), Zone(box(2.6, -0.7, 0.3, 0.3), 2.0)]
+    vels = np.array([[0.0, -0.4], [0.0, 0.0]])
+    goal = np.array([3.5, 0.0])
+    prof = get_profile("turtlebot3_burger")
+    ctrl = MPCController(prof, MPCSettings(backend="rti-daqp", time_budget=1.0))
+    log = closed_loop(ctrl, zones, vels, goal, 260)
+    assert np.hypot(*(log["x"][-1, :2] - goal)) < 0.15
+    assert_within_limits(log, prof)
+    assert log["depth"].min() >= 0.0
+
+
+def test_fallback_zone_may_be_entered_others_not():
+    # Zone 0 lies across the straight path; the CoMet answer says "fallback into zone 0".
+    zones = [Zone(box(1.5, 0.0, 0.4, 0.8), 1.0), Zone(box(1.5, 1.6, 0.4, 0.6), 6.0)]
+    goal = np.array([3.0, 0.0])
+
+    def fb(x):  # CoMet's answer, re-issued every step from where the robot is
+        return DeviationResult("fallback", 0.0, x[:2] + [0.92, 0.0], 0, None)
+
+    prof = get_profile("turtlebot4")
+    ctrl = MPCController(prof, MPCSettings(backend="rti-daqp", time_budget=1.0))
+    log = closed_loop(ctrl, zones, np.zeros((2, 2)), goal, 120, fixed_deviation=fb)
+    assert log["depth"][:, 0].min() < -0.3, "the fallback zone should be crossed"
+    assert log["depth"][:, 1].min() >= 0.0
+    # The same scene in avoid mode: zone 0 is forbidden and never entered.
+
+    def av(x):
+        return DeviationResult("avoid", -0.6, x[:2] + [0.76, -0.52], None, None)
+    ctrl.reset()
+    log = closed_loop(ctrl, zones, np.zeros((2, 2)), goal, 120, fixed_deviation=av)
+    assert log["depth"].min() >= 0.0
+    assert_within_limits(log, prof)
+
+
+@pytest.mark.parametrize("backend", ["rti-daqp", "sqpmethod-qrqp"])
+def test_infeasible_brings_robot_to_smooth_stop(backend):
+    prof = get_profile("turtlebot4")
+    ctrl = MPCController(prof, MPCSettings(backend=backend, time_budget=1.0))
+    inf = DeviationResult("infeasible", None, None, None, None)
+    log = closed_loop(ctrl, [], [], np.array([5.0, 0.0]), 30, start=(0, 0, 0, 0.4, 0.0),
+                      fixed_deviation=inf)
+    v = log["x"][:, 3]
+    assert v[-1] < 0.01, "did not stop within 3 s"
+    assert np.all(np.diff(v) <= 1e-6), "speed must not increase while stopping"
+    assert_within_limits(log, prof)
+    a = np.diff(v) / DT
+    assert np.abs(np.diff(a)).max() / DT < 10.0, "jerky stop"
+    assert all(c.mode == "infeasible" for c in log["cmd"])
+
+
+# -- backend agreement -------------------------------------------------------------------------
+AGREE_TOL = {"ipopt": 1e-5, "fatrop": 1e-5, "sqpmethod-qrqp": 1e-5, "sqpmethod-osqp": 1e-4,
+             "rti-daqp": 1e-5, "rti-osqp": 1e-4}
+RTI_ONE_STEP_TOL = 2e-2
+
+
+@pytest.fixture(scope="module")
+def agreement_problem():
+    zones = [Zone(box(1.2, 0.1, 0.3, 0.4), 3.0), Zone(box(1.0, -1.0, 0.3, 0.3), 2.0)]
+    vels = np.array([[0.0, -0.3], [0.1, 0.2]])
+    state = np.array([0.0, 0.0, 0.1, 0.3, 0.2])
+    goal = np.array([5.0, 0.0])
+    dev = deviation(state, goal, zones)
+    assert dev.mode == "avoid"
+    return MPCObservation(state, goal, dev, zones, vels)
+
+
+@pytest.fixture(scope="module")
+def ipopt_reference(agreement_problem):
+    out = {}
+    for form in ("halfspace", "dual"):
+        ref = MPCController("turtlebot4", MPCSettings(backend="ipopt", tol=1e-10, max_iter=500,
+                                                      formulation=form, time_budget=10.0))
+        cmd = ref.step(agreement_problem)
+        assert cmd.status == "optimal"
+        out[form] = cmd
+    return out
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_backends_agree_on_first_control(backend, agreement_problem, ipopt_reference):
+    ref = ipopt_reference["halfspace"]
+    rti = backend.startswith("rti")
+    s = MPCSettings(backend=backend, time_budget=10.0, rti_iterations=30 if rti else 1)
+    cmd = MPCController("turtlebot4", s).step(agreement_problem)
+    assert not cmd.fallback and cmd.status in ("optimal", "solved")
+    err = max(abs(cmd.v - ref.v), abs(cmd.omega - ref.omega))
+    assert err <= AGREE_TOL[backend], f"{backend}: first control off by {err:.2e}"
+    if rti:  # one real-time iteration: differs by design, bounded
+        one = MPCController("turtlebot4", MPCSettings(backend=backend, time_budget=10.0))
+        c1 = one.step(agreement_problem)
+        err1 = max(abs(c1.v - ref.v), abs(c1.omega - ref.omega))
+        assert err1 <= RTI_ONE_STEP_TOL
+
+
+@pytest.mark.parametrize("backend", ["fatrop", "sqpmethod-qrqp"])
+def test_dual_formulation_agrees_and_keeps_out(backend, agreement_problem, ipopt_reference):
+    ref = ipopt_reference["dual"]
+    ctrl = MPCController("turtlebot4", MPCSettings(backend=backend, formulation="dual",
+                                                   time_budget=10.0))
+    cmd = ctrl.step(agreement_problem)
+    assert cmd.status == "optimal"
+    assert max(abs(cmd.v - ref.v), abs(cmd.omega - ref.omega)) <= 1e-5
+    # Every planned stage keeps the margin from every zone at its own time.
+    zones, vels = agreement_problem.zones, agreement_problem.zone_velocities
+    for k in range(1, ctrl.settings.N + 1):
+        p = cmd.trajectory[k, :2]
+        for z, v in zip(zones, vels, strict=True):
+            assert np.max(z.A @ p - z.b - z.A @ (v * k * DT)) >= ctrl.settings.zone_margin - 1e-6
+
+
+# -- failures and limits -----------------------------------------------------------------------
+def _assert_safe_braking(cmd: Command, v_now: float, omega_now: float, profile):
+    assert cmd.fallback
+    assert np.isfinite(cmd.v) and np.isfinite(cmd.omega)
+    assert cmd.v <= v_now + EPS
+    assert abs(cmd.v - max(0.0, v_now - profile.max_accel * DT)) < 1e-9
+    assert abs(cmd.omega - omega_now) <= profile.max_alpha * DT + EPS
+    assert abs(cmd.omega) <= profile.max_omega + EPS
+    assert cmd.trajectory.shape == (21, 5) and np.all(np.isfinite(cmd.trajectory))
+    assert np.all(np.diff(cmd.trajectory[:, 3]) <= EPS)
+
+
+def test_iteration_limit_gives_safe_braking_along_previous_plan():
+    prof = get_profile("turtlebot4")
+    good = MPCController(prof, MPCSettings(backend="ipopt", time_budget=1.0))
+    x = np.array([0.0, 0.0, 0.0, 0.3, 0.0])
+    goal = np.array([2.0, 2.0])
+    first = good.step(MPCObservation(x, goal))
+    assert not first.fallback and first.omega > 0
+    # A controller limited to one iteration, given the same previous plan.
+    bad = MPCController(prof, MPCSettings(backend="ipopt", max_iter=1, time_budget=1.0))
+    bad._X, bad._U = good._X, good._U
+    x1 = np.array([*first.trajectory[1, :3], first.v, first.omega])
+    cmd = bad.step(MPCObservation(x1, goal))
+    assert cmd.status == "iteration_limit"
+    _assert_safe_braking(cmd, x1[3], x1[4], prof)
+    # It keeps turning the way the previous plan did (curvature kept).
+    assert cmd.omega > 0
+
+
+@pytest.mark.parametrize("backend", ["fatrop", "rti-daqp", "sqpmethod-osqp"])
+def test_impossible_constraint_gives_safe_braking(backend):
+    # The robot is deep inside a forbidden zone larger than anything reachable in 2 s.
+    prof = get_profile("turtlebot4")
+    ctrl = MPCController(prof, MPCSettings(backend=backend, time_budget=1.0))
+    zone = Zone(box(0.0, 0.0, 3.0, 3.0), 5.0)
+    dev = DeviationResult("avoid", 0.3, np.array([0.5, 0.2]), None, 1.0)
+    obs = MPCObservation([0.0, 0.0, 0.0, 0.25, 0.4], [5.0, 0.0], dev, [zone])
+    cmd = ctrl.step(obs)
+    assert cmd.status not in ("optimal", "solved")
+    _assert_safe_braking(cmd, 0.25, 0.4, prof)
+    # Repeated failure keeps decelerating to rest, never NaN, never over a limit.
+    x = obs.state.copy()
+    for _ in range(5):
+        x[3], x[4] = cmd.v, cmd.omega
+        cmd = ctrl.step(MPCObservation(x, [5.0, 0.0], dev, [zone]))
+        assert cmd.fallback and np.isfinite(cmd.v)
+    assert cmd.v == 0.0
+
+
+def test_time_budget_overrun_is_flagged():
+    prof = get_profile("turtlebot4")
+    ctrl = MPCController(prof, MPCSettings(backend="rti-daqp", time_budget=1e-7))
+    cmd = ctrl.step(MPCObservation([0.0, 0.0, 0.0, 0.2, 0.0], [3.0, 0.0]))
+    assert cmd.status == "time_budget" and cmd.fallback
+    _assert_safe_braking(cmd, 0.2, 0.0, prof)
+
+
+def test_enforce_limits_clips_and_reports():
+    prof = get_profile("turtlebot4")
+    v, w, c = enforce_limits(0.3, 0.1, 0.28, 0.05, prof, DT)
+    assert (v, w, c) == (0.3, 0.1, False)
+    v, w, c = enforce_limits(5.0, -9.0, 0.4, 0.0, prof, DT)
+    assert c and v == prof.max_v and w == pytest.approx(-prof.max_alpha * DT)
+    v, w, c = enforce_limits(float("nan"), float("inf"), 0.3, 0.5, prof, DT)
+    assert c and v == pytest.approx(0.3 - prof.max_accel * DT) and \
+        w == pytest.approx(0.5 - prof.max_alpha * DT)
+    # measured speed already over the limit: the speed limit wins
+    v, _, c = enforce_limits(0.6, 0.0, 0.7, 0.0, prof, DT)
+    assert c and v == prof.max_v
+
+
+def test_reference_tracks_deviated_direction_then_goal():
+    s, prof = MPCSettings(), get_profile("turtlebot4")
+    x = np.array([0.0, 0.0, 0.0, 0.4, 0.0])
+    dev = DeviationResult("avoid", 0.5, 0.8 * np.array([math.cos(0.5), math.sin(0.5)]),
+                          None, 1.0)
+    REF = reference_path(x, [5.0, 0.0], dev, s, prof)
+    d = REF[:2, 0] / np.hypot(*REF[:2, 0])
+    np.testing.assert_allclose(d, [math.cos(0.5), math.sin(0.5)], atol=1e-12)
+    np.testing.assert_allclose(REF[2:4, 0], [math.cos(0.5), math.sin(0.5)], atol=1e-12)
+    assert np.all(REF[5] <= prof.max_v + EPS)
+    free = reference_path(x, [5.0, 0.0], None, s, prof)
+    np.testing.assert_allclose(free[1], 0.0)
+    stop = reference_path(x, [5.0, 0.0], DeviationResult("infeasible", None, None, None, None),
+                          s, prof)
+    assert stop[5, -1] == 0.0 and np.all(stop[2:5] == 0.0)
+
+
+def test_settings_and_observation_validate():
+    with pytest.raises(ValueError, match="N"):
+        MPCSettings(N=0)
+    with pytest.raises(ValueError, match="formulation"):
+        MPCSettings(formulation="soft")
+    with pytest.raises(ValueError, match="backend"):
+        MPCController("turtlebot4", MPCSettings(backend="cplex"))
+    with pytest.raises(ValueError, match="formulation"):
+        MPCController("turtlebot4", MPCSettings(backend="rti-osqp", formulation="dual"))
+    with pytest.raises(ValueError, match="state"):
+        MPCObservation([0, 0, float("nan"), 0, 0], [1, 0])
+    with pytest.raises(ValueError, match="goal"):
+        MPCObservation([0, 0, 0, 0, 0], [1, 0, 3])
