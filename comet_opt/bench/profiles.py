@@ -72,8 +72,8 @@ def _accuracy(eps: float, gap: float, time_limit: float) -> dict[str, dict[str, 
         "nlp": {"tol": eps},
         # half-space QPs (qpsolvers backends and osqp direct): absolute/relative tolerances
         "qp": {"eps_abs": eps, "eps_rel": eps},
-        # MPC backends
-        "mpc": {"tol": eps},
+        # MPC backends (MPCSettings: NLP tolerance and osqp eps_abs = eps_rel)
+        "mpc": {"tol": eps, "qp_eps": eps},
     }
 
 

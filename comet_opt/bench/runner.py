@@ -170,6 +170,7 @@ class Chunk:
     runs: tuple[str, ...] = RUNS
     skip: set[tuple[str, str]] = field(default_factory=set)   # (case, run) already done
     repeats: int = 3
+    meta: dict[str, Any] = field(default_factory=dict)     # the test set's metadata
 
     @property
     def measurements(self) -> int:
@@ -185,16 +186,18 @@ def plan_chunks(testsets: Sequence[TestSet], solvers: Sequence[str], profiles: S
     chunks = []
     for ts in testsets:
         names = list(solvers) if ts.kind == "deviation" else [f"mpc:{b}" for b in mpc_backends]
+        # MPC backends compile for seconds: one chunk per backend and profile
+        size = max(1, len(ts.cases)) if ts.kind == "mpc" else chunk_size
         for profile in profiles:
             for solver in names:
-                for s in range(0, len(ts.cases), chunk_size):
-                    part = ts.cases[s:s + chunk_size]
+                for s in range(0, len(ts.cases), size):
+                    part = ts.cases[s:s + size]
                     skip = {(c.name, run) for c in part for run in runs
                             if (ts.name, c.name, solver, profile, run) in done}
                     if len(skip) == len(part) * len(runs):
                         continue
                     chunks.append(Chunk(ts.name, solver, profile, [c.to_json() for c in part],
-                                        tuple(runs), skip, repeats))
+                                        tuple(runs), skip, repeats, ts.meta))
     return chunks
 
 
@@ -396,8 +399,7 @@ def run_benchmark(testsets: Sequence[TestSet], solvers: Sequence[str], profiles:
 
     progress = None if bar is None else bar.update
     try:
-        _execute(chunks, executor, scheduler, workers, on_rows,
-                 progress if executor == "serial" else progress)
+        _execute(chunks, executor, scheduler, workers, on_rows, progress)
     finally:
         if bar is not None:
             bar.close()

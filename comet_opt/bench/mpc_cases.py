@@ -1,0 +1,273 @@
+"""MPC test cases captured from closed-loop simulation runs, and their measurement.
+
+Capture (:func:`capture_mpc_cases`): a corridor scenario of the simulation
+(:func:`comet_opt.simulation.scenario.corridor`, constant-velocity groups) is run closed loop:
+each control period the CoMet planner (:func:`comet_opt.planner.plan`) gives the deviation and
+the group freezing zones (moved with their group's mean velocity over the horizon, eq. 13),
+:class:`~comet_opt.solvers.mpc.MPCController` computes the command, and a unicycle integrates
+it. Every ``every``-th step the :class:`~comet_opt.solvers.mpc_ocp.StageProblem` handed to the
+backend is stored: the state ``x0``, the reference ``REF``, the selected zone half-spaces ``ZP``
+for every stage, and the warm start (the shifted previous solution ``X_guess``, ``U_guess``).
+
+Measurement: every MPC backend is compiled once per profile with the capture's settings
+(horizon, step, zones, formulation) and the profile's tolerances, then solves each stage
+problem
+
+* ``warm``: from the captured warm start;
+* ``cold``: from rest (zero accelerations rolled out from ``x0``).
+
+The reference is ipopt at ``tol = 1e-10`` from the warm start. Success: the backend reports
+success and its first command ``(v_1, omega_1)`` is within the profile's ``control_tol`` of the
+reference's (infinity norm, m/s and rad/s). The primal residual is the largest violation of
+the zone half-spaces, the speed bounds and the dynamics (re-integrated from the returned
+controls) along the returned trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+__all__ = ["MPCCase", "capture_mpc_cases", "build_mpc_set", "mpc_backend_names", "mpc_rows",
+           "CAPTURE_SETTINGS"]
+
+#: MPC settings shared by the capture and every measured backend (compile-time shape).
+CAPTURE_SETTINGS: dict[str, Any] = {"N": 20, "dt": 0.1, "formulation": "halfspace",
+                                    "max_zones": 10}
+
+
+@dataclass(frozen=True)
+class MPCCase:
+    """One captured MPC stage problem (arrays as in ``StageProblem``)."""
+
+    name: str
+    family: str
+    x0: np.ndarray
+    REF: np.ndarray
+    ZP: np.ndarray
+    X_guess: np.ndarray
+    U_guess: np.ndarray
+    kind: str = field(default="mpc", init=False)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"kind": "mpc", "name": self.name, "family": self.family,
+                **{f.name: np.asarray(getattr(self, f.name)).tolist()
+                   for f in fields(self) if f.name in ("x0", "REF", "ZP", "X_guess", "U_guess")}}
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> MPCCase:
+        arr = {k: np.asarray(d[k], dtype=float) for k in ("x0", "REF", "ZP", "X_guess",
+                                                          "U_guess")}
+        for k, a in arr.items():
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{k}: values must be finite")
+        return cls(str(d["name"]), str(d.get("family", "")), **arr)
+
+    def stage_problem(self, cold: bool = False, rollout=None):
+        from comet_opt.solvers.mpc_ocp import StageProblem
+
+        if not cold:
+            return StageProblem(self.x0.copy(), self.REF, self.ZP, self.X_guess.copy(),
+                                self.U_guess.copy())
+        U = np.zeros_like(self.U_guess)
+        X = np.vstack([self.x0[None], np.asarray(rollout(self.x0, U.T)).T])
+        return StageProblem(self.x0.copy(), self.REF, self.ZP, X, U)
+
+
+def build_mpc_set(n: int, seed: int = 0, peds: int = 20, every: int = 5,
+                  name: str = "mpc"):
+    """The named ``mpc`` test set: ``n`` stage problems captured from corridor runs."""
+    from .testsets import TestSet
+
+    cases, dropped = capture_mpc_cases(n, seed, peds, every)
+    return TestSet(name, cases, {"generator": "comet_opt.bench.mpc_cases", "robot": "turtlebot4",
+                                 "mpc_settings": dict(CAPTURE_SETTINGS), "scenario": "corridor",
+                                 "peds": peds, "seed": seed, "every": every,
+                                 "capture_backend": "ipopt",
+                                 "dropped_without_reference": dropped})
+
+
+def mpc_backend_names() -> list[str]:
+    """Every MPC backend available here (empty when the MPC module is missing)."""
+    try:
+        from comet_opt.solvers.mpc import available_backends
+    except ImportError:
+        return []
+    return list(available_backends())
+
+
+def _zone_velocities(sp, people) -> np.ndarray:
+    """Velocity of each zone of the CoMet problem: its group's mean velocity (eq. 13)."""
+    vel = np.zeros((len(sp.zones), 2))
+    by_id = {p.id: p for p in people}
+    for rep in sp.reports:
+        if rep.zone_index is None:
+            continue
+        vs = [by_id[i].velocity for i in rep.group.ids if i in by_id]
+        if vs:
+            vel[rep.zone_index] = np.mean(vs, axis=0)
+    return vel
+
+
+def _constrained_zones(ZP: np.ndarray) -> int:
+    """Zone slots of ``ZP`` (rows ``n_x, n_y, c`` per slot) used at some stage."""
+    ZP = np.asarray(ZP, float)
+    return int(np.sum(np.any((ZP[0::3] != 0.0) | (ZP[1::3] != 0.0), axis=1)))
+
+
+def capture_mpc_cases(n_cases: int, seed: int = 0, peds: int = 20, every: int = 3,
+                      backend: str = "ipopt", robot: str = "turtlebot4",
+                      max_steps: int = 600) -> tuple[list[MPCCase], int]:
+    """Run corridor trials closed loop and keep every ``every``-th stage problem.
+
+    Stage problems that constrain no zone, or on which the converged reference (ipopt,
+    ``tol = 1e-10``) fails, are left out; returns the cases and the number left out for want
+    of a reference.
+    """
+    from comet_opt.models.profiles import get_profile as robot_profile
+    from comet_opt.params import CometParams
+    from comet_opt.planner import plan
+    from comet_opt.simulation.crowd import LinearCrowdModel
+    from comet_opt.simulation.scenario import corridor
+    from comet_opt.solvers.mpc import MPCController, MPCObservation, MPCSettings, make_backend
+    from comet_opt.types import Person, RobotState
+
+    prof = robot_profile(robot)
+    settings = MPCSettings(backend=backend, **CAPTURE_SETTINGS)
+    reference = make_backend("ipopt", prof, MPCSettings(backend="ipopt", tol=1e-10,
+                                                        max_iter=3000, **CAPTURE_SETTINGS))
+    params = CometParams()
+    cases: list[MPCCase] = []
+    trial = dropped = 0
+    while len(cases) < n_cases and trial < 50:
+        scen = corridor(peds, seed + trial)
+        crowd = LinearCrowdModel(scen.crowd)
+        ctrl = MPCController(prof, settings)
+        x = np.array([*scen.start, scen.heading, 0.0, 0.0])
+        for step in range(max_steps):
+            P, V = crowd.observe()
+            people = [Person(int(i), P[k], V[k]) for k, i in enumerate(crowd.ids)
+                      if np.all(np.isfinite(P[k]))]
+            h = float(x[2])
+            v_int = prof.max_v * np.array([math.cos(h), math.sin(h)])
+            sp = plan(RobotState(x[:2], h, v_int, scen.goal), people, params)
+            obs = MPCObservation(x, scen.goal, sp.comet, list(sp.zones),
+                                 _zone_velocities(sp, people))
+            cmd = ctrl.step(obs)
+            if step > 0 and step % every == 0 and ctrl.last_problem is not None \
+                    and _constrained_zones(ctrl.last_problem.ZP) > 0:
+                lp = ctrl.last_problem
+                if not reference.solve(lp).success:       # no converged reference: not a case
+                    dropped += 1
+                    continue
+                cases.append(MPCCase(f"corridor{peds}-s{seed + trial}-t{step:04d}", "corridor",
+                                     np.asarray(lp.x0, float), np.asarray(lp.REF, float),
+                                     np.asarray(lp.ZP, float), np.asarray(lp.X_guess, float),
+                                     np.asarray(lp.U_guess, float)))
+                if len(cases) >= n_cases:
+                    break
+            dt = settings.dt
+            x = np.array([x[0] + cmd.v * math.cos(x[2]) * dt, x[1] + cmd.v * math.sin(x[2]) * dt,
+                          x[2] + cmd.omega * dt, cmd.v, cmd.omega])
+            crowd.advance(dt)
+            if float(np.hypot(*(x[:2] - scen.goal))) < 0.3:
+                break
+        trial += 1
+    return cases, dropped
+
+
+def mpc_settings(profile_name: str, backend: str, meta: dict[str, Any]):
+    """``MPCSettings`` of a backend under a benchmark profile (capture shape + tolerances)."""
+    from comet_opt.solvers.mpc import MPCSettings
+
+    from .profiles import get_profile, settings_for
+
+    shape = dict(meta.get("mpc_settings", CAPTURE_SETTINGS))
+    tol = settings_for(get_profile(profile_name), "mpc:" + backend)
+    return MPCSettings(backend=backend, time_budget=10.0, **shape, **tol), tol
+
+
+def _residual(case: MPCCase, sol, ocp, rollout) -> float:
+    X = np.asarray(sol.X, float)
+    U = np.asarray(sol.U, float)
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+        return math.inf
+    viol = 0.0
+    Xr = np.asarray(rollout(case.x0, U.T)).T                       # (N, NX)
+    viol = max(viol, float(np.max(np.abs(Xr[:, :5] - X[1:, :5]))))  # dynamics
+    M = case.ZP.shape[0] // 3
+    for j in range(M):
+        n, c0 = case.ZP[3 * j:3 * j + 2], case.ZP[3 * j + 2]      # (2, N), (N,)
+        g = np.einsum("in,ni->n", n, X[1:, :2]) - c0
+        viol = max(viol, float(np.max(-g)))
+    lo, hi = ocp.v_bounds
+    viol = max(viol, float(np.max(X[1:, 3] - hi)), float(np.max(lo - X[1:, 3])),
+               float(np.max(np.abs(X[1:, 4]) - ocp.profile.max_omega)))
+    return max(viol, 0.0)
+
+
+def mpc_rows(chunk, progress: Callable[[int], None] | None = None
+             ) -> Iterator[dict[str, Any]]:
+    """Measure one MPC chunk (``chunk.solver`` is ``mpc:<backend>``)."""
+    from comet_opt.models.profiles import get_profile as robot_profile
+    from comet_opt.solvers.mpc import make_backend
+    from comet_opt.solvers.mpc_ocp import OCP, rollout_function
+
+    from .profiles import family_of, get_profile
+
+    backend = chunk.solver.split(":", 1)[1]
+    meta = chunk.meta
+    prof = robot_profile(meta.get("robot", "turtlebot4"))
+    settings, tol = mpc_settings(chunk.profile, backend, meta)
+    bench_profile = get_profile(chunk.profile)
+    ocp = OCP(prof, settings)
+    rollout = rollout_function(ocp)
+    ref_settings, _ = mpc_settings("default", "ipopt", meta)
+    from dataclasses import replace
+
+    ref_backend = make_backend("ipopt", prof, replace(ref_settings, tol=1e-10, max_iter=3000))
+    solver = make_backend(backend, prof, settings)
+    cases = [MPCCase.from_json(c) for c in chunk.cases]
+    if cases:
+        solver.solve(cases[0].stage_problem())                      # warm up
+    for case in cases:
+        ref = ref_backend.solve(case.stage_problem())
+        for run in chunk.runs:
+            if (case.name, run) in chunk.skip:
+                continue
+            best, sol = math.inf, None
+            for rep in range(max(1, chunk.repeats)):
+                prob = case.stage_problem(cold=run == "cold", rollout=rollout)
+                t0 = time.perf_counter()
+                s = solver.solve(prob)
+                dt = time.perf_counter() - t0
+                if rep == 0:
+                    sol = s
+                best = min(best, dt)
+            row = {"testset": chunk.testset, "kind": "mpc", "case": case.name,
+                   "family": case.family, "constraint": settings.formulation,
+                   "n_zones": _constrained_zones(case.ZP),
+                   "solver": chunk.solver, "solver_family": family_of(chunk.solver),
+                   "profile": chunk.profile, "run": run, "warm_start_used": run == "warm",
+                   "settings": tol, "status": sol.status, "time_s": best,
+                   "solver_time_s": sol.solve_time, "iterations": sol.iterations,
+                   "ref_mode": ref.status}
+            if not ref.success:
+                row.update(success=False, reason=f"reference failed ({ref.status})")
+            else:
+                u = np.asarray(sol.X, float)[1, 3:5]
+                u_ref = np.asarray(ref.X, float)[1, 3:5]
+                err = float(np.max(np.abs(u - u_ref))) if np.all(np.isfinite(u)) else math.inf
+                ok = bool(sol.success and err <= bench_profile.control_tol)
+                reason = "" if ok else (f"status {sol.status}" if not sol.success
+                                        else f"first control off by {err:.3g}")
+                row.update(success=ok, reason=reason, control_error=err,
+                           residual=_residual(case, sol, ocp, rollout))
+            if progress is not None:
+                progress(1)
+            yield row
