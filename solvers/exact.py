@@ -46,10 +46,13 @@ class PackedZones:
     index: np.ndarray    # (K,) zone index in the problem
 
     @cached_property
-    def edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Edge vectors ``(ex, ey)`` and their squared lengths ``qa``."""
-        e = self.W - self.V
-        return e[:, 0].copy(), e[:, 1].copy(), e[:, 0] ** 2 + e[:, 1] ** 2
+    def polar(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per edge: normal angle ``beta``, unit tangent ``T`` (CCW), ``T . V`` and length."""
+        beta = np.arctan2(self.A[:, 1], self.A[:, 0])
+        T = np.stack([-self.A[:, 1], self.A[:, 0]], axis=1)
+        tV = np.einsum("ij,ij->i", T, self.V)
+        L = np.hypot(self.W[:, 0] - self.V[:, 0], self.W[:, 1] - self.V[:, 1])
+        return beta, T, tV, L
 
     @classmethod
     def of(cls, problem: DeviationProblem) -> PackedZones:
@@ -83,40 +86,43 @@ def _tol(problem: DeviationProblem) -> float:
 
 
 def cut_angles(problem: DeviationProblem, packed: PackedZones | None = None) -> np.ndarray:
-    """All cut angles as deviations ``phi`` (unsorted, possibly repeated, in [-pi, pi))."""
+    """All cut angles as deviations ``phi`` (unsorted, possibly repeated, in [-pi, pi)).
+
+    Edge ``i`` (unit outward normal ``n_i = (cos beta_i, sin beta_i)``, offset ``b_i``) meets the
+    circle where ``n_i . (c + r u(psi)) = b_i``, i.e. ``psi = beta_i +- arccos(s_i)`` with
+    ``s_i = (b_i - n_i . c) / r``; such a point lies on the edge when its coordinate along the
+    edge, ``T_i . (c - V_i) +- r sqrt(1 - s_i^2)``, is in ``[0, L_i]``.
+    """
     pz = PackedZones.of(problem) if packed is None else packed
     if pz.A.shape[0] == 0:
         return np.zeros(0)
-    cx, cy = problem.position
+    beta, T, tV, L = pz.polar
+    c = problem.position
     r = problem.radius
-    rx = pz.V[:, 0] - cx
-    ry = pz.V[:, 1] - cy
-    ex, ey, qa = pz.edges
-    qb = ex * rx + ey * ry
-    d2 = rx * rx + ry * ry
-    disc = qb * qb - qa * (d2 - r * r)
-    m = disc >= -1e-12 * qa * r * r
-    xs, ys = [], []
+    s = (pz.b - pz.A @ c) / r
+    m = np.abs(s) <= 1.0
+    parts = []
     if m.any():
-        sq = np.sqrt(np.maximum(disc[m], 0.0))
-        qam, qbm = qa[m], qb[m]
-        t = np.concatenate([(-qbm - sq) / qam, (-qbm + sq) / qam])
-        ok = (t >= -1e-12) & (t <= 1.0 + 1e-12)
-        rxm = np.concatenate([rx[m], rx[m]])
-        rym = np.concatenate([ry[m], ry[m]])
-        exm = np.concatenate([ex[m], ex[m]])
-        eym = np.concatenate([ey[m], ey[m]])
-        xs.append((rxm + t * exm)[ok])
-        ys.append((rym + t * eym)[ok])
+        sm = s[m]
+        ac = np.arccos(sm)
+        w = r * np.sqrt(1.0 - sm * sm)
+        tc = T[m] @ c - tV[m]
+        Lm = L[m] + 1e-12
+        bm = beta[m]
+        tp = tc + w
+        tn = tc - w
+        parts.append((bm + ac)[(tp >= -1e-12) & (tp <= Lm)])
+        parts.append((bm - ac)[(tn >= -1e-12) & (tn <= Lm)])
     if problem.constraint == "path":
+        rx = pz.V[:, 0] - c[0]
+        ry = pz.V[:, 1] - c[1]
+        d2 = rx * rx + ry * ry
         inside = (d2 <= r * r * (1 + 1e-12)) & (d2 > 1e-24)
-        xs.append(rx[inside])
-        ys.append(ry[inside])
-    if not xs:
+        parts.append(np.arctan2(ry[inside], rx[inside]))
+    if not parts:
         return np.zeros(0)
-    x = np.concatenate(xs) if len(xs) > 1 else xs[0]
-    y = np.concatenate(ys) if len(ys) > 1 else ys[0]
-    return (np.arctan2(y, x) - (problem.heading - math.pi)) % _TWO_PI - math.pi
+    ang = np.concatenate(parts) if len(parts) > 1 else parts[0]
+    return (ang - (problem.heading - math.pi)) % _TWO_PI - math.pi
 
 
 def blocked_mask(problem: DeviationProblem, phi: np.ndarray,
