@@ -39,7 +39,12 @@ _PLUGIN_MODULES: tuple[str, ...] = (
     "comet_opt.solvers.halfspace_qp",
     "comet_opt.solvers.qp_osqp_",
 )
-SOLVER_EXTRAS: dict[str, str | None] = {}
+SOLVER_EXTRAS: dict[str, str | None] = {
+    "miqcp": "global",
+    "nlp-ipopt": None, "nlp-fatrop": None, "nlp-sqp": None,
+    "qp-daqp": "qp", "qp-quadprog": "qp", "qp-osqp": None, "qp-clarabel": "qp",
+    "qp-piqp": "qp", "qp-proxqp": "qp", "qp-highs": "qp", "qp-osqp-direct": None,
+}
 _loaded: dict[str, Callable[..., DeviationResult]] = {}
 
 

@@ -64,7 +64,8 @@ from .problem import DeviationProblem, DeviationResult, ProblemError
 from .programs import Stage, StageOutcome, run_stages, zone_violation
 
 __all__ = ["QP_BACKENDS", "BACKEND_OPTIONS", "HalfspaceQpSettings", "ZoneOption", "StageQp",
-           "QpAnswer", "QpsolversBackend", "solve", "stage_qp", "solve_stage", "polygon_feasible"]
+           "QpAnswer", "QpsolversBackend", "solve", "stage_qp", "solve_stage", "polygon_feasible",
+           "unconstrained_feasible"]
 
 #: The qpsolvers backends a ``qp-<name>`` solver is registered for, when installed.
 QP_BACKENDS = ("daqp", "quadprog", "osqp", "clarabel", "piqp", "proxqp", "highs")
@@ -261,12 +262,17 @@ class QpsolversBackend:
 
     def __call__(self, choice: dict[int, int], x0: np.ndarray | None) -> QpAnswer:
         G, h = self.qp.rows(choice)
+        options = self.options
+        if self.name == "osqp" and options.get("polish") and \
+                unconstrained_feasible(self.qp, G, h):
+            # osqp's polish prints "Polishing not needed" on stdout when no row is active
+            options = {**options, "polish": False}
         t0 = time.perf_counter()
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 sol = qpsolvers.solve_problem(qpsolvers.Problem(self.qp.P, self.qp.q, G, h),
-                                              solver=self.name, initvals=x0, **self.options)
+                                              solver=self.name, initvals=x0, **options)
         except Exception as exc:  # noqa: BLE001 - backend errors become a status
             return QpAnswer("failed", None, None, time.perf_counter() - t0, str(exc))
         dt = time.perf_counter() - t0
@@ -283,6 +289,12 @@ class QpsolversBackend:
             return QpAnswer("failed", None, it, dt,
                             f"{self.name}: found=True but the KKT conditions fail")
         return QpAnswer("solved", np.asarray(sol.x, float), it, dt)
+
+
+def unconstrained_feasible(qp: StageQp, G: np.ndarray, h: np.ndarray) -> bool:
+    """True when the unconstrained minimiser ``u = -P^-1 q`` satisfies ``G u <= h``."""
+    u = -np.linalg.solve(qp.P, qp.q)
+    return bool(np.all(G @ u <= h))
 
 
 def polygon_feasible(G: np.ndarray, h: np.ndarray, n_disk: int, tol: float) -> bool:

@@ -24,7 +24,7 @@ import osqp
 import scipy.sparse as sp
 
 from . import register_solver
-from .halfspace_qp import QpAnswer, StageQp, solve
+from .halfspace_qp import QpAnswer, StageQp, solve, unconstrained_feasible
 
 __all__ = ["OSQP_SETTINGS", "OsqpDirectBackend", "solve_osqp_direct"]
 
@@ -54,6 +54,7 @@ class OsqpDirectBackend:
         self.template = sp.csc_matrix((G.T.ravel().copy(), indices, indptr), shape=(M, 2))
         P = sp.csc_matrix(np.triu(qp.P))
         self.settings = {**OSQP_SETTINGS, **(options or {})}
+        self._polish = bool(self.settings.get("polish"))
         self.workspace = osqp.OSQP()
         # osqp writes later updates into the matrix given to setup(): hand it a copy
         self.workspace.setup(P=P, q=qp.q.copy(), A=self.template.copy(),
@@ -75,7 +76,13 @@ class OsqpDirectBackend:
     def __call__(self, choice: dict[int, int], x0: np.ndarray | None) -> QpAnswer:
         G, u = self._fill(choice)
         t0 = time.perf_counter()
+        # osqp's polish prints "Polishing not needed" on stdout when no row is active
+        polish = bool(self.settings.get("polish")) and \
+            not unconstrained_feasible(self.qp, G, np.where(np.isinf(u), 1e300, u))
         try:
+            if polish != self._polish:
+                self.workspace.update_settings(polish=polish)
+                self._polish = polish
             self.workspace.update(Ax=G.T.ravel().copy(), u=u)
             if x0 is not None:
                 self.workspace.warm_start(x=np.asarray(x0, float))
