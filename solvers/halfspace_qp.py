@@ -252,7 +252,8 @@ def _iterations(extras: dict[str, Any]) -> int | None:
 class QpsolversBackend:
     """A :class:`QpBackend` through ``qpsolvers.solve_problem`` (dense matrices, new per QP)."""
 
-    #: KKT tolerance (primal, dual residuals and duality gap) for accepting a solution.
+    #: KKT tolerance (primal, dual residuals and duality gap) for accepting a solution,
+    #: relative to ``max(1, |q|_inf)`` (the gap is in m^2 and grows with the goal distance).
     kkt_tol = 1e-6
 
     def __init__(self, qp: StageQp, name: str, options: dict[str, Any]):
@@ -280,7 +281,8 @@ class QpsolversBackend:
         if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
             return QpAnswer("infeasible", None, it, dt)
         try:
-            optimal = bool(sol.is_optimal(self.kkt_tol))
+            eps = self.kkt_tol * max(1.0, float(np.abs(self.qp.q).max()))
+            optimal = bool(sol.is_optimal(eps))
         except Exception:  # noqa: BLE001 - no duals: fall back on the caller's row check
             optimal = True
         if not optimal:
@@ -481,7 +483,8 @@ def solve(problem: DeviationProblem, **settings) -> DeviationResult:
     return run_stages(problem, f"qp-{s.backend}",
                       lambda st: solve_stage(problem, st, s, factory), on_circle=False,
                       extras={"formulation": "halfspace-qp", "variant": True,
-                              "disk": s.disk, "disk_sides": s.disk_sides, "interior": False})
+                              "disk": s.disk, "disk_sides": s.disk_sides, "interior": False,
+                              "speed_scale": 1.0})
 
 
 def _make(backend: str):

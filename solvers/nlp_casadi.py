@@ -69,7 +69,8 @@ class NlpSettings:
     depth : int
         Bisections of the bound's undecided arcs.
     tol : float
-        Admissibility tolerance (m) on a returned point's constraint violation.
+        Admissibility tolerance (m) on a returned point's constraint violation (interior-point
+        methods stop ~1e-7 m inside the constraints' tolerance band; fatrop does here).
     max_iter : int
         Iteration limit of each local solve.
     warm_start : float or None
@@ -80,7 +81,7 @@ class NlpSettings:
     margin: float = 0.0
     grid: int = 72
     depth: int = 10
-    tol: float = 1e-7
+    tol: float = 1e-6
     max_iter: int = 200
     warm_start: float | None = None
 
