@@ -351,7 +351,10 @@ def solve_stage(problem: DeviationProblem, stage: Stage, settings: HalfspaceQpSe
     messages: list[str] = []
 
     def run(choice, x0=None):
-        ans = solve_qp(choice, x0)
+        try:
+            ans = solve_qp(choice, x0)
+        except Exception as exc:  # noqa: BLE001 - a backend error is a failed QP
+            ans = QpAnswer("failed", message=f"{type(exc).__name__}: {exc}")
         count["qps"] += 1
         count["iterations"] += ans.iterations or 0
         count["backend_time"] += ans.time

@@ -54,7 +54,8 @@ KNOWN = [
 ]
 
 
-TIES = {"avoid-endpoint": [-math.pi / 6], "avoid-path": [-math.pi / 4], "fallback-two": [-(math.pi - math.asin(0.2))]}
+TIES = {"avoid-endpoint": [-math.pi / 6], "avoid-path": [-math.pi / 4],
+        "fallback-two": [-(math.pi - math.asin(0.2))]}
 
 
 @pytest.mark.parametrize("name,problem,mode,zone,phi", KNOWN, ids=[k[0] for k in KNOWN])
