@@ -291,7 +291,8 @@ class DeviationResult:
         Registered name of the solver that produced this result.
     status : str
         ``optimal``, ``feasible`` (a local or unproven answer), ``infeasible`` (proven),
-        ``time_limit``, ``iteration_limit``, ``numerical_error`` or ``error``.
+        ``local_infeasible`` (a local method found nothing; not a proof), ``time_limit``,
+        ``iteration_limit``, ``numerical_error`` or ``error``.
     solve_time : float
         Seconds spent in the solver.
     iterations : int or None
