@@ -1,0 +1,24 @@
+"""ROS 2 (Jazzy) bridge for comet-opt: the ``comet_planner`` node and its test doubles.
+
+Modules
+-------
+conversions
+    Pure functions between ROS messages and comet-opt types (tested without a graph).
+tracking
+    Identities and walking vectors for people received as ``geometry_msgs/PoseArray``.
+safety
+    Command limits, the data watchdog and the latching emergency stop (pure, no ROS).
+settings
+    The node's parameters as one validated dataclass (errors name the parameter).
+steering
+    Planners behind one ``step(observation) -> PlannedCommand`` interface.
+planner_node
+    The ``comet_planner`` node (console script ``comet_planner``).
+fake_turtlebot, fake_crowd
+    A unicycle TurtleBot that publishes odometry (and optionally ``/clock``) and a crowd that
+    publishes ``PoseArray``, for tests and demos.
+"""
+
+__all__ = ["__version__"]
+
+__version__ = "0.1.0"

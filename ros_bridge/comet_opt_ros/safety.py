@@ -1,0 +1,147 @@
+"""Safety layer of the bridge, free of ROS: command limits, watchdog, emergency-stop latch.
+
+Every command the node publishes goes through :func:`limit_command`; the node publishes zero
+instead of a planned command whenever :class:`Watchdog` reports stale data, the planner raised,
+or :class:`EmergencyStopLatch` is latched. A stop command is exactly zero: braking to rest is the
+one change that is never limited (the base's own controller brakes within its hardware limits),
+so a stop is never delayed by the acceleration limits (``docs/ros.md``, "Safety").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["CommandLimits", "LimitedCommand", "limit_command", "Watchdog", "EmergencyStopLatch"]
+
+
+@dataclass(frozen=True)
+class CommandLimits:
+    """Speed and acceleration limits of the published commands (SI units, all > 0).
+
+    Attributes
+    ----------
+    max_v : float
+        ``|v| <= max_v`` (m/s).
+    max_omega : float
+        ``|omega| <= max_omega`` (rad/s).
+    max_accel : float
+        ``|v_k - v_{k-1}| <= max_accel * dt`` between consecutive commands (m/s^2).
+    max_alpha : float
+        ``|omega_k - omega_{k-1}| <= max_alpha * dt`` (rad/s^2).
+    allow_reverse : bool
+        Whether ``v < 0`` may be commanded (the TurtleBot cameras look forward: default no).
+    """
+
+    max_v: float
+    max_omega: float
+    max_accel: float
+    max_alpha: float
+    allow_reverse: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("max_v", "max_omega", "max_accel", "max_alpha"):
+            val = getattr(self, name)
+            if isinstance(val, bool) or not isinstance(val, (int, float)) or \
+                    not math.isfinite(val) or val <= 0:
+                raise ValueError(f"{name}: must be a finite number > 0, got {val!r}")
+            object.__setattr__(self, name, float(val))
+
+
+@dataclass(frozen=True)
+class LimitedCommand:
+    """A command after :func:`limit_command`; ``clipped`` names what was limited ('' if none)."""
+
+    v: float
+    omega: float
+    clipped: str = ""
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+def limit_command(v: float, omega: float, previous: tuple[float, float],
+                  limits: CommandLimits, dt: float) -> LimitedCommand:
+    """Clip ``(v, omega)`` to the speed limits and to the acceleration limits from ``previous``.
+
+    ``dt`` is the nominal command period (s): the acceleration bound is
+    ``|v - v_prev| <= max_accel * dt`` per command, so it holds for consecutive commands
+    whatever the timer jitter (a late command only makes the real acceleration smaller).
+    Non-finite input becomes a stop toward zero within the same limits and is reported as
+    ``clipped="nan"``. ``previous`` is assumed to be within the speed limits.
+    """
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt: must be a finite number > 0, got {dt!r}")
+    v_prev, w_prev = float(previous[0]), float(previous[1])
+    what = []
+    if not (math.isfinite(v) and math.isfinite(omega)):
+        v, omega = 0.0, 0.0
+        what.append("nan")
+    v_lo = -limits.max_v if limits.allow_reverse else 0.0
+    v_c = _clip(float(v), v_lo, limits.max_v)
+    w_c = _clip(float(omega), -limits.max_omega, limits.max_omega)
+    if v_c != v or w_c != omega:
+        what.append("speed")
+    dv, dw = limits.max_accel * dt, limits.max_alpha * dt
+    v_a = _clip(v_c, v_prev - dv, v_prev + dv)
+    w_a = _clip(w_c, w_prev - dw, w_prev + dw)
+    if v_a != v_c or w_a != w_c:
+        what.append("acceleration")
+    # previous within the speed box and the box is convex: the result stays in the box.
+    v_a = _clip(v_a, v_lo, limits.max_v)
+    w_a = _clip(w_a, -limits.max_omega, limits.max_omega)
+    return LimitedCommand(v_a, w_a, ",".join(what))
+
+
+@dataclass
+class Watchdog:
+    """Staleness of the inputs: returns why the robot must stop, or '' when data are fresh.
+
+    Parameters
+    ----------
+    odom_timeout : float
+        Largest age (s) of the last odometry message, > 0.
+    people_timeout : float or None
+        Largest age (s) of the last people message; ``None`` when no people source is used.
+
+    Ages are measured on the node's clock between the *receipt* of a message and now, so a
+    sender's wrong clock cannot make old data look fresh.
+    """
+
+    odom_timeout: float
+    people_timeout: float | None = None
+
+    def reason(self, now: float, odom_received: float | None,
+               people_received: float | None) -> str:
+        """'' when fresh, else a sentence saying which data are missing or how old they are."""
+        if odom_received is None:
+            return "no odometry received yet"
+        age = now - odom_received
+        if age > self.odom_timeout:
+            return f"odometry is {age:.2f} s old (timeout {self.odom_timeout:.2f} s)"
+        if self.people_timeout is not None:
+            if people_received is None:
+                return "no people data received yet"
+            age = now - people_received
+            if age > self.people_timeout:
+                return f"people data are {age:.2f} s old (timeout {self.people_timeout:.2f} s)"
+        return ""
+
+
+@dataclass
+class EmergencyStopLatch:
+    """``std_msgs/Bool`` emergency stop: ``True`` latches, only an explicit ``False`` clears.
+
+    Losing the e-stop publisher does not clear the latch; a ``True`` received while latched
+    keeps it latched.
+    """
+
+    latched: bool = False
+
+    def update(self, engaged: bool) -> bool:
+        """Apply one message; returns whether the latch changed."""
+        new = bool(engaged)
+        changed = new != self.latched
+        self.latched = new
+        return changed
