@@ -1,0 +1,280 @@
+"""The Dynamic Window Approach (Fox, Burgard and Thrun 1997), vectorised with numpy.
+
+Written in the style of PythonRobotics' ``dynamic_window_approach.py``: pure functions named
+after what they compute, units in comments, and one small :class:`DWAPlanner` whose ``step``
+chains them. Every candidate command ``(v, w)`` of the dynamic window is rolled out at once
+(exact constant-twist arcs), and every person is predicted with constant velocity over the same
+times, so one control step is a handful of array operations (about 0.3-1 ms for 105 candidates,
+10 prediction steps and 40 people).
+
+A candidate is **admissible** when along its rollout the robot keeps a gap of at least the
+social margin to every predicted person (gap = centre distance - robot radius - person radius)
+and a gap of at least 0 to every wall. A person already closer than the margin only has to not
+come closer than now (the margin shrinks to the current gap), so a robot that got close is not
+trapped by its own margin; the hard gap of 0 is never relaxed. When no candidate is admissible
+the planner reports ``admissible=False`` (a freeze, SPEC §7) and takes the candidate whose
+smallest gap is largest: the simulated people do not stop for a halted robot, so halting in
+place would let them walk into it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from comet_opt.solvers.problem import wrap_angle
+
+from .base import Command, Observation, PlannerContext, RobotLimits
+
+__all__ = ["DWAConfig", "DWAPlanner", "calc_dynamic_window", "sample_window",
+           "predict_trajectories", "predict_people", "calc_people_gaps", "calc_wall_gaps",
+           "calc_to_goal_cost", "dwa_control"]
+
+
+@dataclass(frozen=True)
+class DWAConfig:
+    """DWA settings (SI units).
+
+    Attributes
+    ----------
+    predict_time : float
+        Rollout horizon (s).
+    sim_dt : float
+        Rollout step (s).
+    n_v, n_w : int
+        Samples of ``v`` and ``w`` across the dynamic window (>= 2 each).
+    to_goal_cost_gain : float
+        Weight of the heading error at the rollout's end (per rad).
+    speed_cost_gain : float
+        Weight of ``(max_v - v) / max_v``.
+    obstacle_cost_gain : float
+        Weight of ``1 / (gap + 0.1 m)`` for the smallest gap along the rollout.
+    social_margin : float
+        Gap (m) the robot keeps to people beyond contact (0 = bodies may touch).
+    """
+
+    predict_time: float = 2.0
+    sim_dt: float = 0.2
+    n_v: int = 7
+    n_w: int = 15
+    to_goal_cost_gain: float = 1.0
+    speed_cost_gain: float = 0.6
+    obstacle_cost_gain: float = 0.08
+    social_margin: float = 0.25
+
+    def __post_init__(self) -> None:
+        for name in ("predict_time", "sim_dt"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"dwa.{name}: must be > 0")
+        for name in ("n_v", "n_w"):
+            if int(getattr(self, name)) < 2:
+                raise ValueError(f"dwa.{name}: must be an integer >= 2")
+        for name in ("to_goal_cost_gain", "speed_cost_gain", "obstacle_cost_gain",
+                     "social_margin"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"dwa.{name}: must be >= 0")
+
+    @property
+    def times(self) -> np.ndarray:
+        """Rollout times ``t_k = k sim_dt``, ``k = 1..K`` (s)."""
+        k = max(1, int(round(self.predict_time / self.sim_dt)))
+        return self.sim_dt * np.arange(1, k + 1)
+
+
+def calc_dynamic_window(v: float, w: float, limits: RobotLimits, dt: float
+                        ) -> tuple[float, float, float, float]:
+    """Speeds reachable within one control period: ``(v_lo, v_hi, w_lo, w_hi)``.
+
+    ``v`` (m/s) and ``w`` (rad/s) are the current speeds, ``dt`` (s) the control period; the
+    window is the intersection of the speed limits and ``v +- a_max dt``, ``w +- alpha_max dt``.
+    """
+    v_lo = max(limits.min_v, v - limits.max_accel * dt)
+    v_hi = min(limits.max_v, v + limits.max_accel * dt)
+    w_lo = max(-limits.max_omega, w - limits.max_alpha * dt)
+    w_hi = min(limits.max_omega, w + limits.max_alpha * dt)
+    return v_lo, max(v_lo, v_hi), w_lo, max(w_lo, w_hi)
+
+
+def sample_window(window: tuple[float, float, float, float], n_v: int, n_w: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """A regular ``n_v x n_w`` grid over the window, always containing ``w = 0`` if inside.
+
+    Returns the flattened candidate speeds ``V`` (m/s) and ``W`` (rad/s), shape ``(S,)``.
+    """
+    v_lo, v_hi, w_lo, w_hi = window
+    vs = np.linspace(v_lo, v_hi, n_v)
+    ws = np.linspace(w_lo, w_hi, n_w)
+    if w_lo < 0.0 < w_hi:
+        ws = np.unique(np.append(ws, 0.0))
+    V, W = np.meshgrid(vs, ws, indexing="ij")
+    return V.ravel(), W.ravel()
+
+
+def predict_trajectories(x: float, y: float, theta: float, V: np.ndarray, W: np.ndarray,
+                         times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact unicycle arcs under constant ``(v, w)``: positions (m) and headings (rad).
+
+    ``x(t) = x0 + v/w (sin(theta0 + w t) - sin theta0)`` and
+    ``y(t) = y0 - v/w (cos(theta0 + w t) - cos theta0)``, the straight line when ``w = 0``.
+    Returns ``X, Y, TH`` of shape ``(S, K)`` for ``S`` candidates and ``K`` times.
+    """
+    V = np.asarray(V, float)[:, None]
+    W = np.asarray(W, float)[:, None]
+    t = np.asarray(times, float)[None, :]
+    TH = theta + W * t
+    small = np.abs(W) < 1e-9
+    Ws = np.where(small, 1.0, W)
+    X = np.where(small, x + V * t * math.cos(theta),
+                 x + V / Ws * (np.sin(TH) - math.sin(theta)))
+    Y = np.where(small, y + V * t * math.sin(theta),
+                 y - V / Ws * (np.cos(TH) - math.cos(theta)))
+    return X, Y, TH
+
+
+def predict_people(positions: np.ndarray, velocities: np.ndarray, times: np.ndarray
+                   ) -> np.ndarray:
+    """Constant-velocity prediction ``p_i + v_i t_k``, shape ``(K, N, 2)`` (m)."""
+    P = np.asarray(positions, float).reshape(-1, 2)
+    Vp = np.asarray(velocities, float).reshape(-1, 2)
+    return P[None] + Vp[None] * np.asarray(times, float)[:, None, None]
+
+
+def calc_people_gaps(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
+                     contact: float) -> np.ndarray:
+    """Gap (m) between the robot and every predicted person at every rollout time.
+
+    ``contact`` = robot radius + person radius. Returns shape ``(S, K, N)``.
+    """
+    dx = X[:, :, None] - predicted[None, :, :, 0]
+    dy = Y[:, :, None] - predicted[None, :, :, 1]
+    return np.sqrt(dx * dx + dy * dy) - contact
+
+
+def calc_wall_gaps(X: np.ndarray, Y: np.ndarray, walls: np.ndarray, radius: float
+                   ) -> np.ndarray:
+    """Smallest gap (m) between the robot disc and any wall segment, shape ``(S, K)``."""
+    walls = np.asarray(walls, float).reshape(-1, 2, 2)
+    if walls.shape[0] == 0:
+        return np.full(X.shape, np.inf)
+    A = walls[:, 0]                                    # (M, 2)
+    AB = walls[:, 1] - A
+    L2 = np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-12)
+    px = X[..., None] - A[:, 0]
+    py = Y[..., None] - A[:, 1]
+    s = np.clip((px * AB[:, 0] + py * AB[:, 1]) / L2, 0.0, 1.0)
+    dx = px - s * AB[:, 0]
+    dy = py - s * AB[:, 1]
+    return np.sqrt(dx * dx + dy * dy).min(axis=-1) - radius
+
+
+def calc_to_goal_cost(X: np.ndarray, Y: np.ndarray, TH: np.ndarray, goal: np.ndarray | None,
+                      direction: float | None = None) -> np.ndarray:
+    """Heading error (rad) at each rollout's end, shape ``(S,)``.
+
+    Towards ``goal`` (the angle between the final heading and the line from the final position
+    to the goal, as PythonRobotics), or towards a fixed world ``direction`` (rad) when given:
+    that is how a deviation angle steers DWA (:mod:`comet_opt.planners.deviation`).
+    """
+    th_end = TH[:, -1]
+    if direction is not None:
+        return np.abs(wrap_angle(th_end - direction))
+    ang = np.arctan2(goal[1] - Y[:, -1], goal[0] - X[:, -1])
+    return np.abs(wrap_angle(th_end - ang))
+
+
+def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
+                person_radius: float = 0.3, direction: float | None = None,
+                relaxed_ids: frozenset[int] = frozenset(), speed_cap: float | None = None
+                ) -> tuple[Command, dict]:
+    """One DWA step: the best admissible ``(v, w)`` of the dynamic window.
+
+    Parameters
+    ----------
+    obs : Observation
+        The robot, people and walls.
+    limits : RobotLimits
+        Speed/acceleration limits and radius.
+    config : DWAConfig
+        Sampling, horizon and cost weights.
+    person_radius : float
+        Body radius of a person (m).
+    direction : float, optional
+        A world direction (rad) to head for instead of the goal.
+    relaxed_ids : frozenset of int
+        People for whom the social margin and the clearance cost are dropped (only contact is
+        avoided): CoMet's fallback group, which the robot is allowed to pass through.
+    speed_cap : float, optional
+        An upper bound on ``v`` this step (m/s).
+
+    Returns
+    -------
+    (Command, dict)
+        The command (``admissible=False`` when braking because nothing is admissible) and
+        diagnostics (number of admissible candidates, best cost terms).
+    """
+    r = obs.robot
+    window = calc_dynamic_window(obs.v, obs.w, limits, obs.dt)
+    if speed_cap is not None:
+        cap = max(window[0], min(window[1], speed_cap))
+        window = (window[0], cap, window[2], window[3])
+    V, W = sample_window(window, config.n_v, config.n_w)
+    times = config.times
+    X, Y, TH = predict_trajectories(r.position[0], r.position[1], r.heading, V, W, times)
+    ok = np.ones(V.shape, bool)
+    clearance = np.full(V.shape, np.inf)
+    if obs.people:
+        P = np.array([p.position for p in obs.people])
+        Vp = np.array([p.velocity for p in obs.people])
+        contact = limits.radius + person_radius
+        gaps = calc_people_gaps(X, Y, predict_people(P, Vp, times), contact)    # (S, K, N)
+        now = np.hypot(*(P - r.position).T) - contact                          # (N,)
+        margin = np.full(len(obs.people), config.social_margin)
+        relaxed = np.array([p.id in relaxed_ids for p in obs.people], bool)
+        margin[relaxed] = 0.0
+        margin = np.minimum(margin, np.maximum(now, 0.0))
+        min_gap = gaps.min(axis=1)                                             # (S, N)
+        ok &= np.all(min_gap >= margin[None, :], axis=1)
+        if not relaxed.all():           # relaxed people: contact check only, no cost
+            clearance = np.minimum(clearance, min_gap[:, ~relaxed].min(axis=1))
+    if obs.walls.size:
+        wall_gap = calc_wall_gaps(X, Y, obs.walls, limits.radius).min(axis=1)
+        ok &= wall_gap >= 0.0
+        clearance = np.minimum(clearance, wall_gap)
+    info = {"admissible": int(ok.sum()), "candidates": int(ok.size)}
+    if not ok.any():
+        # Nothing admissible (a freeze): people here do not stop for a halted robot, so take
+        # the candidate whose worst gap is largest (an evasive move), and report the freeze.
+        best = int(np.argmax(np.where(np.isfinite(clearance), clearance, 1e9) - 1e-3 * V))
+        return Command(float(V[best]), float(W[best]), admissible=False, mode="frozen"), info
+    goal_cost = calc_to_goal_cost(X, Y, TH, r.goal, direction)
+    speed_cost = (limits.max_v - V) / limits.max_v
+    obstacle_cost = 1.0 / (np.maximum(clearance, 0.0) + 0.1)
+    cost = (config.to_goal_cost_gain * goal_cost + config.speed_cost_gain * speed_cost
+            + config.obstacle_cost_gain * obstacle_cost)
+    # Near the goal, slow down so the robot stops on it rather than orbiting (2 s of travel).
+    dist = float(np.hypot(*(r.goal - r.position)))
+    if dist < limits.max_v * 2.0:
+        cost += config.speed_cost_gain * np.abs(V - dist / 2.0) / limits.max_v * 2.0
+    cost = np.where(ok, cost, np.inf)
+    best = int(np.argmin(cost))
+    return Command(float(V[best]), float(W[best])), info
+
+
+class DWAPlanner:
+    """Plain DWA towards the goal (the baseline of the paper's Table III)."""
+
+    def __init__(self, limits: RobotLimits, config: DWAConfig | None = None,
+                 person_radius: float = 0.3) -> None:
+        self.limits = limits
+        self.config = DWAConfig() if config is None else config
+        self.person_radius = person_radius
+
+    @classmethod
+    def from_context(cls, ctx: PlannerContext) -> DWAPlanner:
+        return cls(ctx.limits, ctx.options.get("dwa", None), ctx.person_radius)
+
+    def step(self, observation: Observation) -> Command:
+        cmd, _ = dwa_control(observation, self.limits, self.config, self.person_radius)
+        return Command(cmd.v, cmd.w, cmd.admissible, "free" if cmd.admissible else "frozen")

@@ -1,0 +1,101 @@
+"""Planner registry: built-in planners by name, and :func:`register_planner` for your own.
+
+A factory takes a :class:`~comet_opt.planners.base.PlannerContext` and returns a fresh planner
+(anything with ``step(observation) -> Command``); the simulator calls it once per trial::
+
+    from comet_opt.planners import Command, register_planner
+
+    class Straight:
+        def step(self, obs):
+            return Command(0.3, 0.0)
+
+    register_planner("straight", lambda ctx: Straight())
+
+Parallel sweeps fork the worker processes, so planners registered before the sweep starts are
+visible to them; for ``--executor dask`` (or spawned workers) register them in an importable
+module and pass it with ``comet-opt simulate --plugin my_module``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from .base import Planner, PlannerContext
+
+__all__ = ["PlannerFactory", "register_planner", "planner_factory", "available_planners",
+           "make_planner", "BUILTIN_PLANNERS"]
+
+PlannerFactory = Callable[[PlannerContext], Planner]
+
+#: The planners of the paper's Table III plus the MPC, in report order.
+BUILTIN_PLANNERS = ("dwa", "dwa-frozone", "dwa-comet", "mpc-comet")
+
+
+def _builtin(name: str) -> PlannerFactory:
+    if name == "dwa":
+        from .dwa import DWAPlanner
+
+        return DWAPlanner.from_context
+    if name in ("dwa-frozone", "dwa-comet"):
+        from .deviation import DeviationDWA
+
+        return DeviationDWA.factory(name.split("-")[1])
+    if name == "mpc-comet":
+        from .mpc import MPCCometPlanner
+
+        return MPCCometPlanner.from_context
+    raise KeyError(name)
+
+
+class _Registry:
+    """Name -> factory; user entries shadow nothing (names must be new unless replace=True)."""
+
+    def __init__(self) -> None:
+        self.factories: dict[str, PlannerFactory] = {}
+
+    def get(self, name: str) -> PlannerFactory:
+        if name in self.factories:
+            return self.factories[name]
+        if name in BUILTIN_PLANNERS:
+            return _builtin(name)
+        raise KeyError(f"planner {name!r} is not registered; available: "
+                       f"{', '.join(self.names())}")
+
+    def names(self) -> list[str]:
+        return list(BUILTIN_PLANNERS) + [n for n in self.factories if n not in BUILTIN_PLANNERS]
+
+
+_REGISTRY = _Registry()
+
+
+def register_planner(name: str, factory: PlannerFactory, replace: bool = False) -> None:
+    """Register ``factory(context) -> Planner`` under ``name``.
+
+    Raises
+    ------
+    ValueError
+        When ``name`` is empty, not a string, already taken (unless ``replace``), or the
+        factory is not callable.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError("name: must be a non-empty string")
+    if not callable(factory):
+        raise ValueError(f"factory: must be callable, got {type(factory).__name__}")
+    if not replace and (name in _REGISTRY.factories or name in BUILTIN_PLANNERS):
+        raise ValueError(f"name: planner {name!r} is already registered (pass replace=True)")
+    _REGISTRY.factories[name] = factory
+
+
+def planner_factory(name: str) -> PlannerFactory:
+    """The factory registered under ``name`` (KeyError listing the known names)."""
+    return _REGISTRY.get(name)
+
+
+def available_planners() -> list[str]:
+    """Built-in and registered planner names."""
+    return _REGISTRY.names()
+
+
+def make_planner(name: str, context: PlannerContext) -> Planner:
+    """A fresh planner ``name`` for one trial."""
+    return planner_factory(name)(context)
