@@ -38,12 +38,12 @@ forbidden zones, the nearest to the robot now, are constrained.
 
 Safety of every command
 -----------------------
-On solver failure (any status but ``optimal``/``solved``) or a solve slower than the time budget,
-the command decelerates at the profile's ``max_accel`` along the previous plan (its curvature
-``omega / v`` is kept, the turn rate limited by ``max_alpha``) and ``fallback`` is set. Every
-command then passes :func:`enforce_limits`: finite, ``v_min <= v <= max_v``,
-``|omega| <= max_omega``, ``|v - v_now| <= max_accel dt``, ``|omega - omega_now| <= max_alpha
-dt``; ``clipped`` reports a change larger than 1e-6.
+On solver failure (any status but ``optimal``/``feasible``/``solved``) or a solve slower than
+the time budget, the command decelerates at the profile's ``max_accel`` along the previous
+plan (its curvature ``omega / v`` is kept, the turn rate limited by ``max_alpha``) and
+``fallback`` is set. Every command then passes :func:`enforce_limits`: finite,
+``v_min <= v <= max_v``, ``|omega| <= max_omega``, ``|v - v_now| <= max_accel dt``,
+``|omega - omega_now| <= max_alpha dt``; ``clipped`` reports a change larger than 1e-6.
 """
 
 from __future__ import annotations
@@ -187,8 +187,9 @@ class Command:
     controls : ndarray (N, 2)
         Planned accelerations ``(a, alpha)``.
     status : str
-        Backend status (``optimal``, ``solved`` for RTI, ``iteration_limit``, ``infeasible``,
-        ``time_limit``, ``numerical_error``, ``error``) or ``time_budget`` (solved too late).
+        Backend status (``optimal``, ``feasible`` (sqpmethod, small step), ``solved`` for RTI,
+        ``iteration_limit``, ``infeasible``, ``time_limit``, ``numerical_error``, ``error``)
+        or ``time_budget`` (solved too late).
     solver : str
         Backend name.
     solve_time : float

@@ -42,9 +42,10 @@ def _solver_options(name: str, ocp: OCP) -> tuple[str, dict]:
         else:
             qp_opts = {"error_on_fail": False, "warm_start_primal": True,
                        "osqp": {"verbose": False, "eps_abs": s.qp_eps, "eps_rel": s.qp_eps,
-                                "polish": s.qp_polish, "max_iter": 10000}}
+                                "polish": s.qp_polish, "max_iter": 4000}}
         return "sqpmethod", {**common, "qpsol": qp, "qpsol_options": qp_opts,
-                             "convexify_strategy": "eigen-clip", "max_iter": s.max_iter,
+                             "convexify_strategy": "eigen-clip",
+                             "max_iter": min(s.max_iter, s.sqp_max_iter),
                              "tol_pr": s.tol, "tol_du": s.tol, "print_header": False,
                              "print_iteration": False, "print_status": False}
     raise ValueError(f"backend: {name!r} is not an NLP backend ({', '.join(NLP_BACKENDS)})")
@@ -132,6 +133,10 @@ class NLPBackend:
             Hs = ca.horzcat(*[H[k] for k in range(1, N + 1)])
             ins.append(Hs)
             outs.append(Hs)
+        # Constraint residual of a returned point, for statuses that are not a clean success.
+        self._residual = opti.to_function(
+            "res_" + self.name.replace("-", "_"), ins,
+            [ca.fmax(ca.fmax(opti.g - opti.ubg, opti.lbg - opti.g), 0)])
         return opti.to_function("mpc_" + self.name.replace("-", "_"), ins, outs)
 
     def solve(self, problem: StageProblem) -> BackendSolution:
@@ -152,7 +157,16 @@ class NLPBackend:
         X = np.asarray(out[0]).T
         U = np.asarray(out[1]).T
         Hs = np.asarray(out[2]).T if len(out) > 2 else None
-        if ok and not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+        finite = bool(np.all(np.isfinite(X)) and np.all(np.isfinite(U)))
+        if not ok and finite and "too_small" in str(stats.get("return_status", "")).lower():
+            # sqpmethod stops when the step is below min_step_size: accept the point as
+            # "feasible" (not "optimal") when it satisfies every constraint to 1e-6.
+            res_args = [problem.x0, problem.REF, problem.ZP, X.T, U.T] + \
+                ([Hs.T] if Hs is not None else [])
+            viol = float(np.max(np.asarray(self._residual(*res_args)), initial=0.0))
+            if viol <= 1e-6:
+                status, ok = "feasible", True
+        if ok and not finite:
             status, ok = "numerical_error", False
         return BackendSolution(X, U, status, ok, elapsed, stats.get("iter_count"),
                                str(stats.get("return_status", "")), Hs)

@@ -112,7 +112,10 @@ class MPCSettings:
     tol : float
         NLP tolerance (ipopt ``tol``, fatrop ``tol``, sqpmethod ``tol_pr``/``tol_du``).
     max_iter : int
-        NLP iteration limit (sqpmethod: SQP iterations).
+        NLP iteration limit of ipopt and fatrop.
+    sqp_max_iter : int
+        SQP iteration limit of sqpmethod (each iteration solves one QP; warm-started MPC steps
+        need 1-5; a cap keeps a bad step from running for seconds with osqp).
     qp_eps : float
         osqp ``eps_abs = eps_rel`` (for ``rti-osqp`` and ``sqpmethod-osqp``).
     qp_polish : bool
@@ -147,6 +150,7 @@ class MPCSettings:
     time_budget: float | None = None
     tol: float = 1e-6
     max_iter: int = 100
+    sqp_max_iter: int = 25
     qp_eps: float = 1e-5
     qp_polish: bool = True
     rti_iterations: int = 1
@@ -160,8 +164,8 @@ class MPCSettings:
     integrator: str = "rk4"
 
     def __post_init__(self) -> None:
-        for name, lo in (("N", 1), ("max_iter", 1), ("rti_iterations", 1), ("max_zones", 0),
-                         ("max_vertices", 3)):
+        for name, lo in (("N", 1), ("max_iter", 1), ("sqp_max_iter", 1), ("rti_iterations", 1),
+                         ("max_zones", 0), ("max_vertices", 3)):
             val = getattr(self, name)
             if isinstance(val, bool) or int(val) != val or val < lo:
                 raise ValueError(f"{name}: must be an integer >= {lo}, got {val!r}")
@@ -276,9 +280,10 @@ class StageProblem:
 class BackendSolution:
     """What a backend returns: the plan and an honest status.
 
-    ``status`` is ``optimal`` (NLP converged), ``solved`` (RTI: the QPs of this step were
-    solved; not a converged NLP), ``iteration_limit``, ``time_limit``, ``infeasible``,
-    ``numerical_error`` or ``error``; ``success`` is True only for the first two.
+    ``status`` is ``optimal`` (NLP converged), ``feasible`` (sqpmethod stopped on a too small
+    step at a point that satisfies every constraint to 1e-6), ``solved`` (RTI: the QPs of
+    this step were solved; not a converged NLP), ``iteration_limit``, ``time_limit``,
+    ``infeasible``, ``numerical_error`` or ``error``; ``success`` is True only for the first three.
     """
 
     X: object
