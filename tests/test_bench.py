@@ -191,3 +191,31 @@ def test_cli_rejects_unknown_solver(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--solvers" in err and "no-such-solver" in err
     assert not (tmp_path / "results.csv").exists()
+
+
+def _hangs_on_dense(problem: DeviationProblem, **settings) -> DeviationResult:
+    if len(problem.zones) >= 20:
+        import time
+
+        time.sleep(60)
+    return exact_solve(problem)
+
+
+def test_hard_timeout_kills_a_hanging_solver(tmp_path, monkeypatch, tiny):
+    mod = types.ModuleType("comet_opt_test_hanging_solver")
+    mod.solve = _hangs_on_dense
+    monkeypatch.setitem(sys.modules, mod.__name__, mod)
+    register_solver("hangs", mod.__name__, "solve")
+    try:
+        sub = type(tiny)("tiny", [c for c in tiny.cases if c.family in ("dense", "random")],
+                         tiny.meta)
+        rf = ResultsFile(tmp_path / "r.csv")
+        assert run_benchmark([sub], ["hangs"], ["default"], rf, runs=["cold"], repeats=1,
+                             show_progress=False, hard_timeout=1.0) == len(sub)
+        for r in rf.rows():
+            dense = r["family"] == "dense"
+            assert (r["status"] == "killed") == dense
+            assert (r["success"] == "1") == (not dense)
+    finally:
+        solvers._REGISTRY.pop("hangs", None)
+        solvers._loaded.pop("hangs", None)

@@ -25,7 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Profile", "PROFILES", "family_of", "settings_for", "get_profile"]
+__all__ = ["Profile", "PROFILES", "family_of", "settings_for", "get_profile",
+           "WARM_START_KEYWORD"]
 
 
 @dataclass(frozen=True)
@@ -61,20 +62,31 @@ class Profile:
                 raise ValueError(f"profile {self.name}: {f} must be a finite number > 0")
 
 
-def _accuracy(eps: float, gap: float, time_limit: float) -> dict[str, dict[str, Any]]:
-    """Solver settings for one accuracy level, per family (names as the solvers take them)."""
-    return {
-        "exact": {},
-        "batched": {},
-        # SCIP through pyscipopt (global MIQCP): relative gap and feasibility tolerance
-        "global": {"gap": gap, "feastol": eps, "time_limit": time_limit},
-        # casadi NLPs (ipopt / fatrop / sqpmethod): one tolerance
-        "nlp": {"tol": eps},
-        # half-space QPs (qpsolvers backends and osqp direct): absolute/relative tolerances
-        "qp": {"eps_abs": eps, "eps_rel": eps},
-        # MPC backends (MPCSettings: NLP tolerance and osqp eps_abs = eps_rel)
-        "mpc": {"tol": eps, "qp_eps": eps},
-    }
+def _accuracy(level: str) -> dict[str, dict[str, Any]]:
+    """Solver settings for one accuracy level, per family, under the names the solvers take.
+
+    * ``global`` (:class:`~comet_opt.solvers.miqcp_scip.MiqcpSettings`): SCIP's relative gap,
+      feasibility tolerance and time limit per stage;
+    * ``nlp`` (:class:`~comet_opt.solvers.nlp_casadi.NlpSettings`): admissibility tolerance
+      of a returned point (m) and the iteration limit of each local solve;
+    * ``qp`` (:class:`~comet_opt.solvers.halfspace_qp.HalfspaceQpSettings`): admissibility
+      tolerance (m); the backends keep their tightened options (``BACKEND_OPTIONS``);
+    * ``mpc`` (:class:`~comet_opt.solvers.mpc.MPCSettings`): NLP tolerance and osqp
+      ``eps_abs = eps_rel``.
+    """
+    if level == "high":
+        return {"global": {"gap": 0.0, "feastol": 1e-10, "time_limit": 10.0},
+                "nlp": {"tol": 1e-9, "max_iter": 500},
+                "qp": {"tol": 1e-9},
+                "mpc": {"tol": 1e-10, "qp_eps": 1e-9, "max_iter": 500}}
+    return {"global": {"gap": 1e-3, "feastol": 1e-6, "time_limit": 1.0},
+            "nlp": {"tol": 1e-4, "max_iter": 50},
+            "qp": {"tol": 1e-4},
+            "mpc": {"tol": 1e-4, "qp_eps": 1e-3, "max_iter": 30}}
+
+
+#: Keyword under which each family takes a warm start (besides names in the signature).
+WARM_START_KEYWORD: dict[str, str] = {"nlp": "warm_start"}
 
 
 PROFILES: dict[str, Profile] = {
@@ -82,10 +94,10 @@ PROFILES: dict[str, Profile] = {
                        time_limit=1.0, settings={}),
     "high_accuracy": Profile("high_accuracy", objective_tol=1e-8, feasibility_tol=1e-8,
                              control_tol=1e-6, time_limit=1.0,
-                             settings=_accuracy(1e-10, 1e-9, 1.0)),
+                             settings=_accuracy("high")),
     "low_accuracy": Profile("low_accuracy", objective_tol=1e-3, feasibility_tol=1e-3,
                             control_tol=1e-2, time_limit=1.0,
-                            settings=_accuracy(1e-4, 1e-3, 1.0)),
+                            settings=_accuracy("low")),
 }
 
 

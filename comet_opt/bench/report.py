@@ -82,6 +82,7 @@ class SolverSummary:
     max_control_error: float
     warm_start_used: bool
     failures: Counter
+    variant_rate: float = math.nan      # success graded as the documented relaxation
 
 
 def summarise(rows: Sequence[dict[str, str]], kind: str, profile: str, run: str
@@ -106,14 +107,22 @@ def summarise(rows: Sequence[dict[str, str]], kind: str, profile: str, run: str
                                  st["sgm"], max(res) if res else math.nan,
                                  float(np.median(gaps)) if gaps else math.nan,
                                  max(ce) if ce else math.nan,
-                                 any(r["warm_start_used"] == "1" for r in rs), fails))
+                                 any(r["warm_start_used"] == "1" for r in rs), fails,
+                                 _variant_rate(rs)))
     out.sort(key=lambda s: (-s.success_rate, s.sgm))
     return out
 
 
+def _variant_rate(rs) -> float:
+    v = [r.get("variant_success", "") for r in rs]
+    v = [x == "1" for x in v if x != ""]
+    return float(np.mean(v)) if v else math.nan
+
+
 def _reason_class(reason: str) -> str:
     for key in ("mode", "optimality gap", "verify", "fallback zone", "no angle", "status",
-                "first control", "reference", "Error", "error"):
+                "first control", "reference", "time limit", "hard timeout", "crashed",
+                "Error", "error"):
         if key in reason:
             return key
     return reason[:40] or "?"
@@ -146,7 +155,10 @@ def _table(summaries: list[SolverSummary], kind: str) -> list[str]:
         extra = _g(s.median_abs_gap) if kind == "deviation" else _g(s.max_control_error)
         fails = ", ".join(f"{k} {v}" for k, v in s.failures.most_common(3)) or "-"
         ws = "yes" if s.warm_start_used else ("from rest" if kind == "mpc" else "no (repeat)")
-        lines.append(f"| {s.solver} | {s.n} | {100 * s.success_rate:.1f} % | {_us(s.median)} "
+        succ = f"{100 * s.success_rate:.1f} %"
+        if math.isfinite(s.variant_rate):
+            succ += f" (as relaxation: {100 * s.variant_rate:.0f} %)"
+        lines.append(f"| {s.solver} | {s.n} | {succ} | {_us(s.median)} "
                      f"| {_us(s.p90)} | {_us(s.sgm)} | {ratio:.1f} | {_g(s.max_residual)} "
                      f"| {extra} | {ws} | {fails} |")
     lines.append("")
@@ -251,7 +263,11 @@ def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
          "command within the profile's tolerance of converged ipopt (MPC). Times are wall "
          "times of the solver call (minimum over repeats), in microseconds; SGM = shifted "
          f"geometric mean with a {SHIFT * 1e6:.0f} us shift, failures counted at the "
-         "profile's time limit (as in qpbenchmark).", "",
+         "profile's time limit (as in qpbenchmark); a run slower than the time limit fails. "
+         "The half-space QPs (`qp-*`) solve a documented relaxation (the target may lie "
+         "inside the disk: the robot slows down instead of turning): their success is "
+         "graded on the paper's problem, and in brackets as the relaxation they are "
+         "(`comet_opt.verification.compare`).", "",
          "## Machine", "",
          f"- CPU: {m['cpu']} ({m['cores']} logical cores); GPU: {m['gpu']}",
          f"- OS: {m['os']}; Python {m['python']}",

@@ -36,10 +36,11 @@ from typing import Any
 import numpy as np
 
 from .metrics import check_deviation
-from .profiles import family_of, get_profile, settings_for
+from .profiles import WARM_START_KEYWORD, family_of, get_profile, settings_for
 from .testsets import DeviationCase, TestSet
 
 __all__ = ["RESULT_FIELDS", "ResultsFile", "Chunk", "plan_chunks", "run_chunk",
+           "run_chunk_isolated", "iter_chunk",
            "run_benchmark", "RUNS", "deviation_solver_names", "WARM_START_NAMES"]
 
 RUNS = ("cold", "warm")
@@ -49,8 +50,8 @@ WARM_START_NAMES = ("warm_start", "phi0", "initial_phi", "x0")
 RESULT_FIELDS = [
     "testset", "kind", "case", "family", "constraint", "n_zones", "solver", "solver_family",
     "profile", "run", "warm_start_used", "status", "mode", "zone", "ref_mode", "success",
-    "reason", "objective", "ref_objective", "gap", "residual", "control_error", "time_s",
-    "solver_time_s", "iterations", "settings",
+    "reason", "variant_success", "objective", "ref_objective", "gap", "residual",
+    "control_error", "time_s", "solver_time_s", "iterations", "settings",
 ]
 KEY_FIELDS = ("testset", "case", "solver", "profile", "run")
 
@@ -147,7 +148,9 @@ def _deviation_function(name: str) -> Callable[..., Any]:
     return lambda problem, **kw: solvers.solve_deviation(problem, name, **kw)
 
 
-def _warm_keyword(fn: Callable[..., Any]) -> str | None:
+def _warm_keyword(fn: Callable[..., Any], solver: str = "") -> str | None:
+    if family_of(solver) in WARM_START_KEYWORD:
+        return WARM_START_KEYWORD[family_of(solver)]
     try:
         params = inspect.signature(fn).parameters
     except (TypeError, ValueError):
@@ -171,6 +174,7 @@ class Chunk:
     skip: set[tuple[str, str]] = field(default_factory=set)   # (case, run) already done
     repeats: int = 3
     meta: dict[str, Any] = field(default_factory=dict)     # the test set's metadata
+    no_warmup: bool = False
 
     @property
     def measurements(self) -> int:
@@ -249,19 +253,25 @@ def _call(fn, problem, settings):
 
 
 def _deviation_rows(chunk: Chunk, cache: ReferenceCache,
-                    progress: Callable[[int], None] | None) -> Iterator[dict[str, Any]]:
+                    progress: Callable[[int], None] | None,
+                    announce: Callable[[str, str], None] | None = None
+                    ) -> Iterator[dict[str, Any]]:
     profile = get_profile(chunk.profile)
     fn = _deviation_function(chunk.solver)
     settings = settings_for(profile, chunk.solver, fn)
-    warm_kw = _warm_keyword(fn)
+    warm_kw = _warm_keyword(fn, chunk.solver)
     cases = [DeviationCase.from_json(c) for c in chunk.cases]
-    if cases:                                   # load modules, build and cache functions
+    if cases and not chunk.no_warmup:           # load modules, build and cache functions
+        if announce is not None:
+            announce("", "warmup")
         _call(fn, cases[0].fresh_problem(), settings)
     for case in cases:
         ref = cache.reference(case)
         for run in chunk.runs:
             if (case.name, run) in chunk.skip:
                 continue
+            if announce is not None:
+                announce(case.name, run)
             kw = dict(settings)
             used = False
             best, res, err = math.inf, None, None
@@ -278,6 +288,8 @@ def _deviation_rows(chunk: Chunk, cache: ReferenceCache,
                 if rep == 0:
                     res, err = r, e
                 best = min(best, dt)
+                if dt > profile.time_limit:     # failed on time anyway: do not repeat
+                    break
             row = _row_base(chunk, case, run, settings, used)
             row.update(ref_mode=ref.mode, ref_objective=ref.objective, time_s=best)
             if err is not None or res is None:
@@ -287,8 +299,16 @@ def _deviation_rows(chunk: Chunk, cache: ReferenceCache,
                                       profile.feasibility_tol,
                                       verified=None if res.mode != ref.mode
                                       else _lazy_verify(cache, case, res, profile))
+                if res.extras.get("variant"):        # a documented relaxation: its own grade
+                    from comet_opt.verification import compare
+
+                    row["variant_success"] = compare(case.problem, ref, res,
+                                                     tol=profile.feasibility_tol).agree
+                success, reason = chk.success, chk.reason
+                if success and best > profile.time_limit:
+                    success, reason = False, f"over the time limit ({best:.3g} s)"
                 row.update(status=res.status, mode=res.mode, zone=res.zone,
-                           success=chk.success, reason=chk.reason,
+                           success=success, reason=reason,
                            objective=res.objective, gap=chk.gap, residual=chk.residual,
                            solver_time_s=res.solve_time, iterations=res.iterations)
             if progress is not None:
@@ -319,15 +339,114 @@ def _row_base(chunk: Chunk, case, run: str, settings: dict, used: bool) -> dict[
     }
 
 
-def run_chunk(chunk: Chunk, cache: ReferenceCache | None = None,
-              progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
-    """Measure one chunk (on whichever process runs it) and return its rows."""
+def iter_chunk(chunk: Chunk, cache: ReferenceCache | None = None,
+               progress: Callable[[int], None] | None = None,
+               announce: Callable[[str, str], None] | None = None
+               ) -> Iterator[dict[str, Any]]:
+    """Measure one chunk, yielding its rows one by one."""
     cache = ReferenceCache() if cache is None else cache
     if chunk.solver.startswith("mpc:"):
         from .mpc_cases import mpc_rows
 
-        return list(mpc_rows(chunk, progress))
-    return list(_deviation_rows(chunk, cache, progress))
+        return mpc_rows(chunk, progress)
+    return _deviation_rows(chunk, cache, progress, announce)
+
+
+def run_chunk(chunk: Chunk, cache: ReferenceCache | None = None,
+              progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
+    """Measure one chunk (on whichever process runs it) and return its rows."""
+    return list(iter_chunk(chunk, cache, progress))
+
+
+# --------------------------------------------------------------------------- hard timeout
+def _isolated_child(chunk: Chunk, conn) -> None:
+    """Child process: measure the chunk, announcing each measurement, sending each row."""
+    try:
+        for row in iter_chunk(chunk, None, None, lambda c, r: conn.send(("start", c, r))):
+            conn.send(("row", row))
+        conn.send(("done",))
+    finally:
+        conn.close()
+
+
+def _killed_row(chunk: Chunk, case_json: dict[str, Any], run: str, timeout: float,
+                died: bool = False) -> dict[str, Any]:
+    case = DeviationCase.from_json(case_json)
+    row = _row_base(chunk, case, run, settings_for(get_profile(chunk.profile), chunk.solver),
+                    False)
+    row.update(status="error" if died else "killed", success=False,
+               time_s=math.nan if died else timeout,
+               reason="the solver crashed the process" if died
+               else f"killed after {timeout:g} s (hard timeout)")
+    return row
+
+
+def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
+                       progress: Callable[[int], None] | None = None
+                       ) -> Iterator[dict[str, Any]]:
+    """Run a deviation chunk in a forked child; a measurement (its warm-up call, the warm
+    run's priming call and the repeats) that takes longer than ``hard_timeout`` seconds is
+    killed and recorded as a failure, and the chunk continues in a new child."""
+    import dataclasses
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    by_name = {c["name"]: c for c in chunk.cases}
+    skip = set(chunk.skip)
+    no_warmup = chunk.no_warmup
+    while True:
+        sub = dataclasses.replace(chunk, skip=set(skip), no_warmup=no_warmup)
+        if sub.measurements <= 0:
+            return
+        parent, child = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_isolated_child, args=(sub, child), daemon=True)
+        proc.start()
+        child.close()
+        current: tuple[str, str] | None = None
+        finished = died = False
+        try:
+            while True:
+                if not parent.poll(hard_timeout):
+                    break                                   # the current measurement hangs
+                try:
+                    msg = parent.recv()
+                except EOFError:                            # the child died
+                    died = True
+                    break
+                if msg[0] == "start":
+                    current = (msg[1], msg[2])
+                elif msg[0] == "row":
+                    row = msg[1]
+                    skip.add((row["case"], row["run"]))
+                    current = None
+                    if progress is not None:
+                        progress(1)
+                    yield row
+                else:
+                    finished = True
+                    break
+        finally:
+            if proc.is_alive():
+                proc.kill()
+            proc.join()
+            parent.close()
+        if finished:
+            return
+        if current is None or current[1] == "warmup":
+            no_warmup = True                 # a hanging warm-up: measure without it
+            if current is None:              # died between measurements: record the next
+                pending = [(c["name"], r) for c in chunk.cases for r in chunk.runs
+                           if (c["name"], r) not in skip]
+                if not pending:
+                    return
+                current = pending[0]
+            else:
+                continue
+        skip.add(current)
+        row = _killed_row(chunk, by_name[current[0]], current[1], hard_timeout, died)
+        if progress is not None:
+            progress(1)
+        yield row
 
 
 # --------------------------------------------------------------------------- executors
@@ -341,11 +460,16 @@ def _dask_chunk(chunk: Chunk) -> list[dict[str, Any]]:
 
 def _execute(chunks: list[Chunk], executor: str, scheduler: str | None, workers: int,
              on_rows: Callable[[list[dict[str, Any]]], None],
-             progress: Callable[[int], None] | None) -> None:
+             progress: Callable[[int], None] | None, hard_timeout: float | None = None
+             ) -> None:
     if executor == "serial":
         cache = ReferenceCache()
         for ch in chunks:
-            on_rows(run_chunk(ch, cache, progress))
+            if hard_timeout is not None and not ch.solver.startswith("mpc:"):
+                for row in run_chunk_isolated(ch, hard_timeout, progress):
+                    on_rows([row])                  # appended as they come: resumable
+            else:
+                on_rows(run_chunk(ch, cache, progress))
         return
     if executor != "dask":
         raise ValueError(f"executor: unknown {executor!r}; known: serial, dask")
@@ -375,8 +499,13 @@ def run_benchmark(testsets: Sequence[TestSet], solvers: Sequence[str], profiles:
                   results: ResultsFile, runs: Sequence[str] = RUNS, repeats: int = 3,
                   executor: str = "serial", scheduler: str | None = None, workers: int = 2,
                   mpc_backends: Sequence[str] = (), show_progress: bool = True,
-                  chunk_size: int = 25) -> int:
-    """Run what ``results`` does not hold yet; returns the number of new rows."""
+                  chunk_size: int = 25, hard_timeout: float | None = None) -> int:
+    """Run what ``results`` does not hold yet; returns the number of new rows.
+
+    ``hard_timeout`` (serial executor, deviation solvers): kill a measurement that takes
+    longer than this many seconds and record it as a failure (see
+    :func:`run_chunk_isolated`).
+    """
     for p in profiles:
         get_profile(p)
     for r in runs:
@@ -399,7 +528,7 @@ def run_benchmark(testsets: Sequence[TestSet], solvers: Sequence[str], profiles:
 
     progress = None if bar is None else bar.update
     try:
-        _execute(chunks, executor, scheduler, workers, on_rows, progress)
+        _execute(chunks, executor, scheduler, workers, on_rows, progress, hard_timeout)
     finally:
         if bar is not None:
             bar.close()

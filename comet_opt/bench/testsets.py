@@ -351,6 +351,8 @@ def deviation_cases(n_per_family: int, seed: int = 0,
 NAMED_SETS: dict[str, tuple[str, int]] = {
     "tiny": ("2 deviation problems per family and mode (20 in all), for tests", 2),
     "deviation": ("deviation problems, N per family and mode (--n, default 20)", 20),
+    "verify": ("the problems of 'comet-opt verify' (comet_opt.verification.verify_suite: "
+               "half random, half adversarial), 10 N in all", 20),
 }
 
 
@@ -361,6 +363,13 @@ def build_named_set(name: str, n: int | None = None, seed: int = 0) -> TestSet:
     per = NAMED_SETS[name][1] if n is None else int(n)
     if per < 1:
         raise ValueError("n: must be >= 1")
+    if name == "verify":        # reuse the verifier's generators (one set of generators)
+        from comet_opt.verification import verify_suite
+
+        cases = [DeviationCase(c.name, c.category, c.problem, _warm_start(c.problem))
+                 for c in verify_suite(10 * per, seed)]
+        return TestSet(name, cases, {"generator": "comet_opt.verification.verify_suite",
+                                     "n_per_family": per, "n": 10 * per, "seed": seed})
     cases = list(deviation_cases(per, seed))
     return TestSet(name, cases, {"generator": "comet_opt.bench.testsets", "n_per_family": per,
                                  "seed": seed, "families": list(DEVIATION_FAMILIES),

@@ -25,7 +25,7 @@ HELP = "benchmark the deviation solvers and MPC backends (resumable CSV + Markdo
 
 def add_arguments(parser) -> None:
     parser.add_argument("--set", dest="sets", nargs="+", metavar="NAME|FILE",
-                        help="test sets: 'tiny', 'deviation', 'mpc' or a .jsonl file "
+                        help="test sets: tiny, deviation, verify, mpc or a .jsonl file "
                              "(default: deviation mpc)")
     parser.add_argument("--n", type=int, default=None,
                         help="deviation problems per family and constraint mode (default 20; "
@@ -52,6 +52,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--throughput", nargs="*", type=int, default=[64, 1024],
                         metavar="B", help="batch sizes for the batched-solver throughput "
                                           "(none: skip; default 64 1024)")
+    parser.add_argument("--hard-timeout", type=float, default=10.0,
+                        help="serial executor: kill a deviation measurement after this many "
+                             "seconds and count it as failed (0: never; default 10)")
     parser.add_argument("--report-only", action="store_true",
                         help="only regenerate the report from OUT/results.csv")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -69,8 +72,8 @@ def _load_sets(args, out: Path):
             sets.append(load_testset(p))
             continue
         if name not in NAMED_SETS and name != "mpc":
-            raise UsageError(f"--set: unknown {name!r}; use tiny, deviation, mpc or a .jsonl "
-                             "file")
+            raise UsageError(f"--set: unknown {name!r}; use tiny, deviation, verify, mpc or "
+                             "a .jsonl file")
         saved = out / "testsets" / f"{name}.jsonl"
         if saved.exists():
             ts = load_testset(saved)
@@ -142,9 +145,12 @@ def run(args) -> int:
     sets = _load_sets(args, out)
     results = ResultsFile(out / "results.csv")
     if not args.report_only:
+        if args.hard_timeout < 0:
+            raise UsageError("--hard-timeout: must be >= 0")
         n = run_benchmark(sets, solvers, profiles, results, args.runs, args.repeats,
                           args.executor, args.scheduler, args.workers, backends,
-                          show_progress=not args.no_progress)
+                          show_progress=not args.no_progress,
+                          hard_timeout=args.hard_timeout or None)
         print(f"{n} new measurements in {results.path}", file=sys.stderr)
     tp_path = out / "throughput.json"
     throughput = json.loads(tp_path.read_text()) if tp_path.exists() else []
