@@ -10,8 +10,8 @@ safety
     Command limits, the data watchdog and the latching emergency stop (pure, no ROS).
 settings
     The node's parameters as one validated dataclass (errors name the parameter).
-steering
-    Planners behind one ``step(observation) -> PlannedCommand`` interface.
+rgbd
+    People from the RGB-D topics through ``comet_opt.perception`` (when its pipeline exists).
 planner_node
     The ``comet_planner`` node (console script ``comet_planner``).
 fake_turtlebot, fake_crowd

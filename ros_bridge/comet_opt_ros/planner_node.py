@@ -81,10 +81,6 @@ def build_planner(settings: PlannerNodeSettings):
     ctx = PlannerContext(limits, settings.period, settings.comet, settings.person_radius,
                          options={"grouping": "perceived", "solver": settings.solver,
                                   "max_deviation": settings.max_deviation})
-    if settings.planner == "pursuit-comet":
-        from .steering import PursuitComet
-
-        return PursuitComet(limits, settings.comet, settings.solver, settings.max_deviation)
     try:
         return make_planner(settings.planner, ctx)
     except KeyError as exc:
@@ -157,7 +153,7 @@ class CometPlannerNode(Node):
         elif s.people_source == "rgbd":
             from .rgbd import RGBDPeople
 
-            self._rgbd = RGBDPeople(self, s, self._set_people)
+            self._rgbd = RGBDPeople(self, s.topics, self._set_people)
         self._timer = self.create_timer(s.period, self._on_timer)
         self.get_logger().info(
             f"{s.planner} on {s.profile.name}: {s.cmd_topic} "

@@ -1,0 +1,38 @@
+# comet_planner on the TurtleBot 3 burger on Jazzy: cmd_vel as TwistStamped, 0.22 m/s, 2.84 rad/s.
+# Limits and the command topic/type come from the comet-opt robot profile
+# (comet_opt.models.profiles); a limit > 0 here overrides the profile. docs/ros.md lists every
+# parameter; the node refuses to start on an unknown or invalid one and names it.
+comet_planner:
+  ros__parameters:
+    robot_profile: turtlebot3_burger
+    planner: dwa-comet          # or mpc-comet (comet_opt.planners)
+    solver: exact
+    rate: 20.0                  # Hz (Nav2's controller rate)
+    trigger: timer              # or odometry (plan on each odometry message)
+    odom_topic: odom
+    goal_topic: goal_pose       # in the odometry frame (no tf2 in the node)
+    people_source: pose_array   # or rgbd (perception inside the node) or none
+    people_topic: people
+    estop_topic: emergency_stop
+    markers_topic: comet/markers
+    status_topic: diagnostics
+    frame_id: odom
+    odom_timeout: 0.5           # s
+    people_timeout: 1.0         # s
+    goal_tolerance: 0.3         # m (SPEC §7 success radius)
+    max_deviation: 1.5708       # rad: CoMet looks ahead only
+    person_radius: 0.3          # m
+    comet:
+      # SPEC constants (comet_opt.params.CometParams); defaults unless listed.
+      t_h: 1.0
+      # Robot radius + person radius + the DWA's 0.25 m social margin, rounded up: a CoMet
+      # tangent then keeps the DWA's margin, so the two layers agree (docs/ros.md).
+      inflation: 0.9
+      # Keep groups beside the robot in view while passing them (SPEC §4 default 0.5 m).
+      sensing_x_min: 0.0
+      constraint: endpoint
+    tracker:
+      gate: 0.8                 # m
+      alpha: 0.6
+      beta: 0.4
+      max_age: 1.0              # s
