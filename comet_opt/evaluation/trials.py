@@ -143,7 +143,8 @@ def _run_pair(args: tuple[TrialSpec, EvalConfig]) -> tuple[TrialSpec, dict[str, 
 
 def run_sweep(specs: Sequence[TrialSpec], config: EvalConfig, jobs: int = 1,
               executor: str = "local", scheduler: str | None = None,
-              progress: Callable[[int, int], None] | None = None
+              progress: Callable[[int, int], None] | None = None,
+              dask_processes: bool = True
               ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Run every spec and return ``(rows, timing)``.
 
@@ -162,6 +163,8 @@ def run_sweep(specs: Sequence[TrialSpec], config: EvalConfig, jobs: int = 1,
         single-threaded worker processes is started and closed.
     progress : callable, optional
         Called as ``progress(done, total)`` after each trial.
+    dask_processes : bool
+        LocalCluster workers as processes (True) or threads in this process (False).
 
     Returns
     -------
@@ -190,8 +193,8 @@ def run_sweep(specs: Sequence[TrialSpec], config: EvalConfig, jobs: int = 1,
 
         cluster = None
         if scheduler is None:
-            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1,
+                                   processes=dask_processes, dashboard_address=None)
             client = Client(cluster)
         else:
             client = Client(scheduler)

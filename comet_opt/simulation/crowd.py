@@ -208,7 +208,8 @@ class SocialForceCrowdModel:
             s[self.n, 2:4] = v
             speed = float(np.hypot(*v))
             s[self.n, 4:6] = robot_position + (10.0 * v / speed if speed > 1e-6 else 0.0)
-        self.sim.step_once()
+        with np.errstate(invalid="ignore", divide="ignore"):   # pysocialforce's 0/0 in
+            self.sim.step_once()                               # single-member group terms
         # keep the history from growing over a long trial
         del self.sim.peds.ped_states[:-1]
         del self.sim.peds.group_states[:-1]

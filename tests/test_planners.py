@@ -1,0 +1,175 @@
+"""Planners: DWA's pure functions, the deviation planners, the registry, sweeps and the CLI."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from comet_opt.cli import main
+from comet_opt.evaluation.report import write_csv
+from comet_opt.evaluation.trials import CSV_COLUMNS, EvalConfig, run_sweep, sweep_specs
+from comet_opt.models.profiles import get_profile
+from comet_opt.models.unicycle import Unicycle
+from comet_opt.planners import (
+    Command,
+    Observation,
+    PlannerContext,
+    RobotLimits,
+    available_planners,
+    make_planner,
+    register_planner,
+)
+from comet_opt.planners.deviation import outside_cone_zones
+from comet_opt.planners.dwa import (
+    DWAConfig,
+    calc_dynamic_window,
+    calc_wall_gaps,
+    dwa_control,
+    predict_trajectories,
+)
+from comet_opt.solvers import solve_deviation
+from comet_opt.solvers.problem import DeviationProblem
+from comet_opt.types import Person, RobotState
+
+LIMITS = RobotLimits.from_profile(get_profile("turtlebot2"))
+
+
+def _obs(people=(), v=0.5):
+    robot = RobotState([0, 0], 0.0, [v, 0], [10, 0])
+    return Observation(0.0, robot, v, 0.0, tuple(people), (), np.zeros((0, 2, 2)), 0.2)
+
+
+def test_dynamic_window_respects_speed_and_acceleration_limits():
+    lo, hi, wlo, whi = calc_dynamic_window(0.69, 3.0, LIMITS, 0.2)
+    assert hi == LIMITS.max_v and lo == pytest.approx(0.69 - 0.3 * 0.2)
+    assert whi == LIMITS.max_omega and wlo == pytest.approx(3.0 - 3.5 * 0.2)
+    lo, _, _, _ = calc_dynamic_window(0.01, 0.0, LIMITS, 0.2)
+    assert lo == 0.0                                      # no reversing
+
+
+def test_rollouts_are_exact_unicycle_arcs():
+    V, W = np.array([0.5, 0.4, 0.3]), np.array([0.0, 1.0, -2.0])
+    times = np.array([0.5, 1.0, 2.0])
+    X, Y, TH = predict_trajectories(1.0, 2.0, 0.3, V, W, times)
+    model = Unicycle(0.01, "exact")
+    for s in range(3):
+        x = np.array([1.0, 2.0, 0.3, V[s], W[s]])
+        for k in range(200):
+            x = model.step(x, [0.0, 0.0])
+            if k + 1 in (50, 100, 200):
+                j = {50: 0, 100: 1, 200: 2}[k + 1]
+                assert X[s, j] == pytest.approx(x[0], abs=1e-9)
+                assert Y[s, j] == pytest.approx(x[1], abs=1e-9)
+                assert TH[s, j] == pytest.approx(x[2], abs=1e-9)
+
+
+def test_wall_gap_is_distance_to_the_segment_minus_the_radius():
+    walls = np.array([[[0.0, 1.0], [4.0, 1.0]]])
+    X = np.array([[0.0, 2.0, 6.0]])
+    Y = np.array([[0.0, 0.5, 1.0]])
+    g = calc_wall_gaps(X, Y, walls, 0.2)
+    np.testing.assert_allclose(g, [[0.8, 0.3, 1.8]])
+
+
+def test_dwa_steers_around_a_person_ahead_and_relaxed_ids_drop_the_margin():
+    p = Person(1, [1.4, 0.0], [0.0, 0.0])
+    cmd, info = dwa_control(_obs([p]), LIMITS, DWAConfig(), 0.3)
+    assert cmd.admissible and info["admissible"] < info["candidates"]
+    assert abs(cmd.w) > 0.1                               # turns away rather than straight
+    # two people leaving a 1.3 m gap straight ahead: contact fits, the 0.25 m margin does not
+    a, b = Person(1, [1.6, 0.65], [0, 0]), Person(2, [1.6, -0.65], [0, 0])
+    cfg = DWAConfig(obstacle_cost_gain=0.0)
+    _, strict = dwa_control(_obs([a, b]), LIMITS, cfg, 0.3)
+    _, relaxed = dwa_control(_obs([a, b]), LIMITS, cfg, 0.3, relaxed_ids=frozenset({1, 2}))
+    assert relaxed["admissible"] > strict["admissible"]
+
+
+def test_dwa_reports_a_freeze_when_nothing_is_admissible():
+    # people closing in from every side
+    ring = [Person(i, [0.8 * math.cos(a), 0.8 * math.sin(a)],
+                   [-0.8 * math.cos(a), -0.8 * math.sin(a)])
+            for i, a in enumerate(np.linspace(0, 2 * math.pi, 12, endpoint=False))]
+    cmd, info = dwa_control(_obs(ring), LIMITS, DWAConfig(), 0.3)
+    assert not cmd.admissible and info["admissible"] == 0
+
+
+def test_cone_zones_block_exactly_the_deviations_beyond_the_limit():
+    robot = RobotState([1, 2], 0.4, [0.7 * math.cos(0.4), 0.7 * math.sin(0.4)], [9, 9])
+    zones = outside_cone_zones(robot, 2.1, math.radians(60))
+    from comet_opt.solvers.exact import blocked_mask
+
+    prob = DeviationProblem(robot.position, robot.velocity, robot.goal, 3.0, zones)
+    phis = np.radians([0.0, 59.0, 60.0, -60.0, 61.0, -61.0, 120.0, 180.0])
+    blocked = blocked_mask(prob, phis).any(axis=0)
+    assert blocked.tolist() == [False, False, False, False, True, True, True, True]
+    # a goal behind the robot: the best admissible deviation is the cone's edge
+    prob = DeviationProblem(robot.position, robot.velocity, [-9, 2], 3.0, zones)
+    res = solve_deviation(prob)
+    assert res.mode == "free"      # phi = 0 is free; the goal direction is not a zone
+
+
+def test_register_planner_runs_a_user_planner_through_the_evaluation():
+    class Straight:
+        def step(self, obs):
+            return Command(0.5, 0.0)
+
+    register_planner("test-straight", lambda ctx: Straight(), replace=True)
+    assert "test-straight" in available_planners()
+    with pytest.raises(ValueError, match="already registered"):
+        register_planner("dwa", lambda ctx: Straight())
+    with pytest.raises(ValueError, match="factory"):
+        register_planner("x", 3)
+    with pytest.raises(KeyError, match="available"):
+        make_planner("no-such-planner", PlannerContext(LIMITS, 0.2))
+    rows, timing = run_sweep(sweep_specs("corridor", [0], ["test-straight"], 1), EvalConfig())
+    assert rows[0]["planner"] == "test-straight" and rows[0]["success"]
+    assert rows[0]["avg_deviation_deg"] == 0.0
+    assert timing["trials"] == 1
+
+
+def _csv_text(rows, path):
+    write_csv(rows, path)
+    return path.read_text()
+
+
+def test_same_seed_same_csv_serial_parallel_and_dask(tmp_path):
+    specs = sweep_specs("corridor", [10], ["dwa", "dwa-comet"], 2, seed=5)
+    cfg = EvalConfig()
+    a, _ = run_sweep(specs, cfg)
+    b, _ = run_sweep(list(reversed(specs)), cfg, jobs=2)
+    c, t = run_sweep(specs, cfg, jobs=1, executor="dask", dask_processes=False)
+    assert t["executor"] == "dask"
+    ta = _csv_text(a, tmp_path / "a.csv")
+    assert ta == _csv_text(b, tmp_path / "b.csv") == _csv_text(c, tmp_path / "c.csv")
+    header = next(csv.reader(ta.splitlines()))
+    assert tuple(header[:len(CSV_COLUMNS)]) == CSV_COLUMNS
+    assert {"scenario", "peds", "planner", "seed", "success", "collision", "frozen",
+            "freeze_events", "avg_deviation_deg", "path_length_norm", "time_to_goal",
+            "min_distance"} <= set(header)
+
+
+def test_simulate_command_writes_csv_and_report(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["simulate", "--peds", "5", "10", "--trials", "1", "--planners", "dwa",
+               "dwa-comet", "--out", str(out), "--jobs", "1", "--no-progress"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "report:" in printed and str(out / "report.md") in printed
+    rows = list(csv.DictReader((out / "trials.csv").open()))
+    assert len(rows) == 4 and {r["planner"] for r in rows} == {"dwa", "dwa-comet"}
+    report = (out / "report.md").read_text()
+    assert "Avg. deviation angle" in report and "(*41.07*)" in report
+    assert (out / "metrics.png").stat().st_size > 0
+    assert (out / "trajectories.png").stat().st_size > 0
+    assert (out / "figure_scenario.json").exists()
+
+
+def test_simulate_command_rejects_bad_input_with_status_2(tmp_path, capsys):
+    assert main(["simulate", "--planners", "nope", "--out", str(tmp_path)]) == 2
+    assert "--planners" in capsys.readouterr().err
+    assert main(["simulate", "--trials", "0", "--out", str(tmp_path)]) == 2
+    assert main(["simulate", "--robot", "r2d2", "--out", str(tmp_path)]) == 2
+    assert not (tmp_path / "trials.csv").exists()
