@@ -26,6 +26,7 @@ from comet_opt.solvers.batched import pack_batch, solve_batch
 from comet_opt.solvers.exact import blocked_mask, solve
 
 GRID = 3600          # brute-force reference: 0.1 deg steps
+GRID_PHI = np.linspace(-math.pi, math.pi, GRID, endpoint=False)
 
 
 def crowd_problem(rng, n_zones, constraint):
@@ -39,7 +40,7 @@ def crowd_problem(rng, n_zones, constraint):
                             constraint)
 
 
-def brute_force(problem, grid=np.linspace(-math.pi, math.pi, GRID, endpoint=False)):
+def brute_force(problem, grid=GRID_PHI):
     """Avoid mode on a fine grid (the reference a user would write first)."""
     blocked = blocked_mask(problem, grid).any(axis=0)
     if not blocked[GRID // 2]:
