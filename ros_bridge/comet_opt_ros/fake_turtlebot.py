@@ -43,7 +43,7 @@ class UnicycleBase:
     theta: float = 0.0
     v: float = 0.0
     omega: float = 0.0
-    history: list[tuple[float, float, float, float]] = field(default_factory=list)
+    history: list[tuple[float, float, float, float]] = field(default_factory=list, repr=False)
 
     def step(self, dt: float) -> None:
         """Advance ``dt`` seconds on the arc of the constant ``(v, omega)``."""

@@ -1,0 +1,347 @@
+"""The comet_planner node on a ROS 2 graph: fake TurtleBot, fake crowd, watchdog, e-stop.
+
+Network rule: every test sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and its own random
+``ROS_DOMAIN_ID`` (distinct per xdist worker) before ``rclpy.init``, and uses a fresh
+``rclpy.Context``. The fake TurtleBot publishes ``/clock`` and every other node uses sim time,
+so runs go several times faster than real time.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy", reason="the ros-jazzy-* wheels (extra [ros]) are not installed")
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from shapely.geometry import MultiPoint, Point  # noqa: E402
+from std_msgs.msg import Bool  # noqa: E402
+
+from comet_opt.models.profiles import get_profile  # noqa: E402
+from comet_opt_ros.fake_crowd import SCENARIOS, FakeCrowd  # noqa: E402
+from comet_opt_ros.fake_turtlebot import FakeTurtleBot  # noqa: E402
+from comet_opt_ros.planner_node import CometPlannerNode  # noqa: E402
+
+ROS_DIR = Path(__file__).resolve().parents[1] / "ros_bridge"
+PROFILE = get_profile("turtlebot4")
+RATE = 20.0
+#: Node parameters of config/turtlebot4.yaml that matter for the scenes.
+SCENE_PARAMS = {"comet.inflation": 0.9, "comet.sensing_x_min": 0.0}
+
+
+def _domain_id() -> int:
+    """A random domain id in 1..100, distinct between xdist workers of one run."""
+    worker = int(re.sub(r"\D", "", os.environ.get("PYTEST_XDIST_WORKER", "gw0")) or 0)
+    count = max(1, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")))
+    return 1 + worker % count + count * random.SystemRandom().randrange(100 // count)
+
+
+@pytest.fixture
+def ros_env(monkeypatch):
+    domain = _domain_id()
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
+    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+    return domain
+
+
+@pytest.fixture
+def ctx(ros_env):
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_env)
+    yield context
+    rclpy.try_shutdown(context=context)
+
+
+def _p(**kw) -> list[Parameter]:
+    return [Parameter(k.replace("__", "."), value=v) for k, v in kw.items()]
+
+
+class World:
+    """Planner node + fake TurtleBot (the clock) + fake crowd + a tester node, one executor."""
+
+    def __init__(self, context, scenario: str, cmd_type: str = "TwistStamped",
+                 node_params: dict | None = None, planner_node: bool = True) -> None:
+        self.sc = SCENARIOS[scenario]
+        x, y, th = self.sc.start
+        self.robot = FakeTurtleBot(context=context, parameter_overrides=_p(
+            publish_clock=True, rate=25.0, wall_period=0.004, x=x, y=y, theta=th,
+            cmd_type=cmd_type, cmd_topic="/cmd_vel"))
+        self.crowd = FakeCrowd(context=context, parameter_overrides=_p(
+            use_sim_time=True, scenario=scenario, rate=10.0, shuffle=True))
+        self.tester = rclpy.create_node("tester", context=context)
+        self.goal_pub = self.tester.create_publisher(PoseStamped, "goal_pose", 10)
+        self.estop_pub = self.tester.create_publisher(Bool, "emergency_stop", 10)
+        self.status: list[tuple[float, dict]] = []
+        self.tester.create_subscription(DiagnosticArray, "diagnostics", self._on_status, 50)
+        self.nodes = [self.robot, self.crowd, self.tester]
+        self.node = None
+        if planner_node:
+            params = {"use_sim_time": True, "robot_profile": "turtlebot4", "cmd_type": cmd_type,
+                      "cmd_topic": "/cmd_vel", "rate": RATE, **(node_params or {})}
+            self.node = CometPlannerNode(context=context, parameter_overrides=[
+                Parameter(k, value=v) for k, v in params.items()])
+            self.nodes.append(self.node)
+        self.executor = SingleThreadedExecutor(context=context)
+        for n in self.nodes:
+            self.executor.add_node(n)
+
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        st = msg.status[0]
+        values = {kv.key: kv.value for kv in st.values}
+        values["_message"] = st.message
+        self.status.append((self.robot.sim_time, values))
+
+    def spin_until(self, cond, sim_timeout: float, wall_timeout: float = 30.0) -> bool:
+        t_end = self.robot.sim_time + sim_timeout
+        w_end = time.monotonic() + wall_timeout
+        while self.robot.sim_time < t_end and time.monotonic() < w_end:
+            self.executor.spin_once(timeout_sec=0.01)
+            if cond():
+                return True
+        return False
+
+    def send_goal(self, goal=None) -> None:
+        gx, gy = self.sc.goal if goal is None else goal
+        msg = PoseStamped()
+        msg.header.frame_id = "odom"
+        msg.pose.position.x, msg.pose.position.y = float(gx), float(gy)
+
+        last = [-math.inf]
+
+        def accepted() -> bool:
+            if self.node is not None and self.node._goal is not None:
+                return True
+            if self.node is None and self.robot.base.v > 0:
+                return True
+            if self.robot.sim_time - last[0] >= 0.5:       # re-send until it is taken
+                self.goal_pub.publish(msg)
+                last[0] = self.robot.sim_time
+            return False
+
+        # a separate process needs a few wall seconds to start (imports, discovery)
+        assert self.spin_until(accepted, sim_timeout=600.0, wall_timeout=30.0), \
+            "goal never reached the node"
+
+    def commands(self) -> np.ndarray:
+        return np.array(self.robot.commands, dtype=float).reshape(-1, 3)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        for n in self.nodes:
+            n.destroy_node()
+
+
+def _at_goal(world: World, tol: float = 0.4, goal=None) -> bool:
+    b = world.robot.base
+    gx, gy = world.sc.goal if goal is None else goal
+    return math.hypot(b.x - gx, b.y - gy) <= tol
+
+
+def _assert_within_limits(cmds: np.ndarray) -> None:
+    assert np.all(np.isfinite(cmds))
+    v, w = cmds[:, 1], cmds[:, 2]
+    assert v.min() >= 0.0 and v.max() <= PROFILE.max_v + 1e-9
+    assert np.abs(w).max() <= PROFILE.max_omega + 1e-9
+    assert np.abs(np.diff(v)).max() <= PROFILE.max_accel / RATE + 1e-9
+    assert np.abs(np.diff(w)).max() <= PROFILE.max_alpha / RATE + 1e-9
+
+
+def _people_along(world: World) -> tuple[np.ndarray, np.ndarray]:
+    """Robot positions and the people's positions at the same (sim) times."""
+    H = np.array(world.robot.base.history)
+    t0 = world.crowd.t0 or 0.0
+    people = np.array([world.sc.people_at(max(t - t0, 0.0)) for t in H[:, 0]])
+    return H, people
+
+
+@pytest.mark.parametrize("cmd_type", ["TwistStamped", "Twist"])
+def test_goes_around_a_high_cohesion_group(ctx, cmd_type):
+    world = World(ctx, "high_cohesion", cmd_type, SCENE_PARAMS)
+    try:
+        world.send_goal()
+        assert world.spin_until(lambda: world.node._goal is None, sim_timeout=45.0), \
+            "the robot did not reach the goal"
+        assert _at_goal(world)
+        _assert_within_limits(world.commands())
+        H, people = _people_along(world)
+        group = MultiPoint([tuple(p) for p in world.sc.positions]).convex_hull
+        contact = PROFILE.radius + 0.3
+        assert all(group.distance(Point(x, y)) > PROFILE.radius for _, x, y, _ in H)
+        d = np.hypot(people[:, :, 0] - H[:, None, 1], people[:, :, 1] - H[:, None, 2])
+        assert d.min() >= contact
+        modes = {v.get("mode") for _, v in world.status}
+        assert "avoid" in modes and "fallback" not in modes
+    finally:
+        world.close()
+
+
+@pytest.mark.parametrize("cmd_type", ["TwistStamped", "Twist"])
+def test_goes_through_a_low_cohesion_group(ctx, cmd_type):
+    world = World(ctx, "low_cohesion", cmd_type, SCENE_PARAMS)
+    try:
+        world.send_goal()
+        assert world.spin_until(lambda: world.node._goal is None, sim_timeout=45.0), \
+            "the robot did not reach the goal"
+        assert _at_goal(world)
+        _assert_within_limits(world.commands())
+        H, people = _people_along(world)
+        low = world.sc.groups["low"]
+        # where the robot passes the pair, it is between the two members
+        gap = people[:, low, :]                            # (T, 2, 2)
+        k = int(np.argmin(np.abs(H[:, 1] - gap[:, :, 0].mean(axis=1))))
+        y_lo, y_hi = sorted(gap[k, :, 1])
+        assert y_lo < H[k, 2] < y_hi
+        d = np.hypot(people[:, :, 0] - H[:, None, 1], people[:, :, 1] - H[:, None, 2])
+        assert d.min() > PROFILE.radius + 0.2              # no contact with any body
+        high = world.sc.groups["high_left"] + world.sc.groups["high_right"]
+        for g in (world.sc.groups["high_left"], world.sc.groups["high_right"]):
+            hull = MultiPoint([tuple(p) for p in world.sc.positions[list(g)]]).convex_hull
+            assert all(hull.distance(Point(x, y)) > 0.5 for _, x, y, _ in H)
+        assert d[:, high].min() >= PROFILE.radius + 0.3
+        modes = [v.get("mode") for _, v in world.status]
+        assert "fallback" in modes
+    finally:
+        world.close()
+
+
+def test_watchdog_stops_when_odometry_stops_and_resumes(ctx):
+    timeout = 0.5
+    world = World(ctx, "empty", node_params={"odom_timeout": timeout})
+    try:
+        world.send_goal((20.0, 0.0))
+        assert world.spin_until(lambda: world.robot.base.v > 0.2, sim_timeout=5.0)
+        world.robot.publishing_odometry = False
+        t_stop = world.robot.sim_time
+        assert world.spin_until(lambda: world.robot.base.v == 0.0, sim_timeout=3.0)
+        t_zero = next(t for t, v, _ in world.robot.commands if t > t_stop and v == 0.0)
+        # within the timeout, plus one command period and one odometry period of slack
+        assert t_zero - t_stop <= timeout + 1.0 / RATE + 1.0 / 25.0 + 1e-6
+        assert world.spin_until(
+            lambda: any("odometry" in v.get("reason", "") for _, v in world.status),
+            sim_timeout=1.0)
+        world.spin_until(lambda: False, sim_timeout=1.0)
+        assert all(v == 0.0 for t, v, _ in world.robot.commands if t > t_zero)
+        world.robot.publishing_odometry = True
+        assert world.spin_until(lambda: world.robot.base.v > 0.1, sim_timeout=3.0)
+    finally:
+        world.close()
+
+
+def test_people_timeout_and_planner_exception_stop_the_robot(ctx):
+    world = World(ctx, "empty", node_params={"people_timeout": 0.5})
+    try:
+        world.send_goal((20.0, 0.0))
+        assert world.spin_until(lambda: world.robot.base.v > 0.2, sim_timeout=5.0)
+        world.crowd.destroy_timer(next(iter(world.crowd.timers)))
+        assert world.spin_until(lambda: world.robot.base.v == 0.0, sim_timeout=2.0)
+        assert any("people data" in v.get("reason", "") for _, v in world.status)
+
+        class Broken:
+            def step(self, observation):
+                raise RuntimeError("solver exploded")
+
+        world.crowd.create_timer(0.1, world.crowd._tick)
+        good, world.node.planner = world.node.planner, Broken()
+        world.spin_until(lambda: False, sim_timeout=1.0)
+        assert world.robot.base.v == 0.0
+        assert any("solver exploded" in v.get("reason", "") for _, v in world.status)
+        world.node.planner = good
+        assert world.spin_until(lambda: world.robot.base.v > 0.1, sim_timeout=3.0)
+    finally:
+        world.close()
+
+
+def test_emergency_stop_latches_until_cleared(ctx):
+    world = World(ctx, "empty")
+    try:
+        world.send_goal((20.0, 0.0))
+        assert world.spin_until(lambda: world.robot.base.v > 0.2, sim_timeout=5.0)
+        world.estop_pub.publish(Bool(data=True))
+        assert world.spin_until(lambda: world.node._estop.latched, sim_timeout=1.0)
+        t_latch = world.robot.sim_time
+        assert world.spin_until(lambda: world.robot.base.v == 0.0, sim_timeout=0.2)
+        world.spin_until(lambda: False, sim_timeout=2.0)       # no further e-stop messages
+        later = [(v, w) for t, v, w in world.robot.commands if t > t_latch + 0.1]
+        assert len(later) >= 30 and all(c == (0.0, 0.0) for c in later)
+        world.estop_pub.publish(Bool(data=False))
+        assert world.spin_until(lambda: world.robot.base.v > 0.1, sim_timeout=3.0)
+    finally:
+        world.close()
+
+
+def test_shutdown_publishes_zero(ctx):
+    world = World(ctx, "empty")
+    try:
+        world.send_goal((20.0, 0.0))
+        assert world.spin_until(lambda: world.robot.base.v > 0.2, sim_timeout=5.0)
+        world.node.stop_robot("shutdown", timeout=0.2)
+        assert world.spin_until(lambda: world.robot.base.v == 0.0, sim_timeout=0.5)
+        assert world.robot.commands[-1][1:] == (0.0, 0.0)
+    finally:
+        world.close()
+
+
+def test_bad_parameter_refuses_to_start_and_names_it(ctx):
+    from comet_opt_ros.settings import SettingsError
+
+    with pytest.raises(SettingsError, match=r"^comet\.gamma:"):
+        CometPlannerNode(context=ctx, parameter_overrides=[Parameter("comet.gamma", value=-1.0)])
+    with pytest.raises(SettingsError, match=r"^planner:"):
+        CometPlannerNode(context=ctx, parameter_overrides=[Parameter("planner", value="rrt")])
+
+
+def _planner_command() -> list[str]:
+    exe = Path(sys.executable).with_name("comet_planner")
+    if exe.exists() or shutil.which("comet_planner"):
+        return [str(exe) if exe.exists() else shutil.which("comet_planner")]
+    return [sys.executable, "-m", "comet_opt_ros.planner_node"]
+
+
+def test_node_runs_as_a_separate_process(ctx, ros_env):
+    """``comet_planner`` (the ros2-run entry point) in its own process, config/turtlebot4.yaml."""
+    world = World(ctx, "empty", planner_node=False)
+    cmd = _planner_command() + [
+        "--ros-args", "--params-file", str(ROS_DIR / "config" / "turtlebot4.yaml"),
+        "-p", "use_sim_time:=true", "-p", "cmd_topic:=/cmd_vel"]
+    env = dict(os.environ)           # carries ROS_DOMAIN_ID and the LOCALHOST range
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        world.send_goal((2.0, 0.0))
+        arrived = lambda: _at_goal(world, 0.35, (2.0, 0.0)) and world.robot.base.v == 0.0  # noqa: E731
+        assert world.spin_until(arrived, sim_timeout=30.0, wall_timeout=40.0), \
+            f"did not reach the goal: robot at {world.robot.base}, last commands " \
+            f"{world.robot.commands[-3:]}"
+        _assert_within_limits(world.commands())
+        world.send_goal((2.0, 3.0))
+        assert world.spin_until(lambda: world.robot.base.v > 0.1, sim_timeout=10.0)
+        proc.send_signal(signal.SIGINT)
+        assert world.spin_until(lambda: proc.poll() is not None, sim_timeout=60.0,
+                                wall_timeout=10.0)
+        world.spin_until(lambda: False, sim_timeout=0.3, wall_timeout=1.0)
+        assert proc.returncode == 0
+        assert world.robot.commands[-1][1:] == (0.0, 0.0)
+        assert world.robot.base.v == 0.0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        out = proc.communicate(timeout=5)[0].decode(errors="replace")
+        world.close()
+    assert "dwa-comet on turtlebot4" in out
