@@ -109,7 +109,14 @@ def solve_batch_torch(batch: PackedBatch, device: torch.device | str | None = No
     if batch.path:                         # path mode: vertices inside the disk bound shadows
         m = valid[..., None] & (d2 <= r2 * (1 + 1e-12)) & (d2 > 1e-24)
         parts.append(torch.where(m, torch.atan2(rel[..., 1], rel[..., 0]), nan).reshape(B, -1))
-    cuts = _wrap(torch.cat(parts, dim=1) - alpha0[:, None])
+    cuts = torch.cat(parts, dim=1)
+    # compact: the real cuts to the front, drop the columns no problem of the batch uses
+    valid_cut = torch.isfinite(cuts)
+    k_max = int(valid_cut.sum(dim=1).max()) if cuts.numel() else 0
+    if k_max < cuts.shape[1]:
+        order = torch.sort((~valid_cut).to(torch.int8), dim=1, stable=True).indices[:, :k_max]
+        cuts = torch.gather(cuts, 1, order)
+    cuts = _wrap(cuts - alpha0[:, None])
     phis = torch.cat([torch.zeros((B, 1), dtype=torch.float64, device=dev),
                       torch.where(has_goal, phi_g, torch.zeros_like(phi_g))[:, None], cuts],
                      dim=1)                                              # (B, T) candidates
@@ -117,16 +124,21 @@ def solve_batch_torch(batch: PackedBatch, device: torch.device | str | None = No
     phis = torch.where(finite, phis, torch.zeros_like(phis))
     a = alpha0[:, None] + phis
     U = torch.stack([torch.cos(a), torch.sin(a)], dim=-1)                # (B, T, 2)
-    pts = c[:, None, :] + r[:, None, None] * U
-    AP = torch.einsum("bzek,btk->bzet", T_["A"], pts)
-    Smax = (AP - T_["b"][..., None]).max(dim=2).values                   # (B, Z, T)
+    A = T_["A"]
+    Px = (c[:, 0:1] + r[:, None] * U[..., 0])[:, None, None, :]          # (B, 1, 1, T)
+    Py = (c[:, 1:2] + r[:, None] * U[..., 1])[:, None, None, :]
+    S = A[..., 0, None] * Px
+    S += A[..., 1, None] * Py
+    S -= T_["b"][..., None]
+    Smax = S.max(dim=2).values                                           # (B, Z, T)
     tz = tol[:, None, None]
     inside = (Smax <= tz) & valid[..., None]
     if not batch.path:
         blocked = (Smax < -tz) & valid[..., None]                        # open interior
     else:                      # the segment [c, p] meets the open zone: clip s in [0, r]
-        num = (T_["b"] - torch.einsum("bzek,bk->bze", T_["A"], c))[..., None]
-        den = torch.einsum("bzek,btk->bzet", T_["A"], U)
+        num = (T_["b"] - torch.einsum("bzek,bk->bze", A, c))[..., None]
+        den = A[..., 0, None] * U[:, None, None, :, 0]
+        den += A[..., 1, None] * U[:, None, None, :, 1]
         ratio = num / den
         inf = torch.full_like(ratio, torch.inf)
         up = torch.where(den > 1e-15, ratio, inf).min(dim=2).values
