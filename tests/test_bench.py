@@ -176,6 +176,7 @@ def test_time_statistics_and_performance_profile():
 def test_profiles_map_settings_per_family():
     assert family_of("exact") == "exact" and family_of("miqcp") == "global"
     assert family_of("mpc:fatrop") == "mpc" and family_of("torch-batched") == "batched"
+    assert family_of("qp-osqp") == "qp" and family_of("nlp-sqp") == "nlp"
     assert settings_for(PROFILES["default"], "miqcp") == {}
 
     def takes_gap(problem, gap=0.0):

@@ -18,7 +18,8 @@ problem
 
 The reference is ipopt at ``tol = 1e-10`` from the warm start. Success: the backend reports
 success and its first command ``(v_1, omega_1)`` is within the profile's ``control_tol`` of the
-reference's (infinity norm, m/s and rad/s). The primal residual is the largest violation of
+reference's (infinity norm, m/s and rad/s); the ``gap`` column holds the same distance over
+the whole planned speed profile (stages 1..N). The primal residual is the largest violation of
 the zone half-spaces, the speed bounds and the dynamics (re-integrated from the returned
 controls) along the returned trajectory.
 """
@@ -260,9 +261,12 @@ def mpc_rows(chunk, progress: Callable[[int], None] | None = None
             if not ref.success:
                 row.update(success=False, reason=f"reference failed ({ref.status})")
             else:
-                u = np.asarray(sol.X, float)[1, 3:5]
-                u_ref = np.asarray(ref.X, float)[1, 3:5]
+                X, Xref = np.asarray(sol.X, float), np.asarray(ref.X, float)
+                u, u_ref = X[1, 3:5], Xref[1, 3:5]
                 err = float(np.max(np.abs(u - u_ref))) if np.all(np.isfinite(u)) else math.inf
+                # the whole planned (v, omega) profile against the reference
+                row["gap"] = float(np.max(np.abs(X[1:, 3:5] - Xref[1:, 3:5]))) \
+                    if np.all(np.isfinite(X)) else math.inf
                 ok = bool(sol.success and err <= bench_profile.control_tol)
                 reason = "" if ok else (f"status {sol.status}" if not sol.success
                                         else f"first control off by {err:.3g}")

@@ -123,10 +123,10 @@ def family_of(solver: str) -> str:
         return "batched"
     if any(k in s for k in ("miqcp", "global", "scip")):
         return "global"
-    if any(k in s for k in ("nlp", "smooth", "ipopt", "fatrop", "sqp")):
-        return "nlp"
-    if "qp" in s or "osqp" in s or "halfspace" in s:
+    if s.startswith("qp") or "halfspace" in s:       # before "nlp": "qp-osqp" holds "sqp"
         return "qp"
+    if s.startswith(("nlp", "smooth")):
+        return "nlp"
     return "other"
 
 

@@ -82,6 +82,7 @@ class SolverSummary:
     max_control_error: float
     warm_start_used: bool
     failures: Counter
+    max_abs_gap: float = math.nan
     variant_rate: float = math.nan      # success graded as the documented relaxation
 
 
@@ -108,7 +109,7 @@ def summarise(rows: Sequence[dict[str, str]], kind: str, profile: str, run: str
                                  float(np.median(gaps)) if gaps else math.nan,
                                  max(ce) if ce else math.nan,
                                  any(r["warm_start_used"] == "1" for r in rs), fails,
-                                 _variant_rate(rs)))
+                                 max(gaps) if gaps else math.nan, _variant_rate(rs)))
     out.sort(key=lambda s: (-s.success_rate, s.sgm))
     return out
 
@@ -148,11 +149,13 @@ def _table(summaries: list[SolverSummary], kind: str) -> list[str]:
                 "max residual (m) | median abs gap (m) | warm start | failures |")
     else:
         head = ("| backend | n | success | median (us) | p90 (us) | SGM (us) | SGM / best | "
-                "max residual | max first-control error | warm start | failures |")
+                "max residual | max first-control error | max plan error | warm start | "
+                "failures |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for s in summaries:
         ratio = s.sgm / best if math.isfinite(best) and best > 0 else math.nan
-        extra = _g(s.median_abs_gap) if kind == "deviation" else _g(s.max_control_error)
+        extra = _g(s.median_abs_gap) if kind == "deviation" else \
+            f"{_g(s.max_control_error)} | {_g(s.max_abs_gap)}"
         fails = ", ".join(f"{k} {v}" for k, v in s.failures.most_common(3)) or "-"
         ws = "yes" if s.warm_start_used else ("from rest" if kind == "mpc" else "no (repeat)")
         succ = f"{100 * s.success_rate:.1f} %"
@@ -255,7 +258,7 @@ def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
     profiles = [p for p in PROFILES if any(r["profile"] == p for r in rows)]
     runs = [r for r in ("cold", "warm") if any(x["run"] == r for x in rows)]
     L = ["# comet-opt solver benchmark", "",
-         f"Generated {_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M UTC}"
+         f"Generated {_dt.datetime.now(_dt.UTC):%Y-%m-%d %H:%M UTC}"
          + (f" by `{command}`" if command else "") + ".", "",
          "Success = found **and** correct: same mode as the exact solver (and the same "
          "fallback zone), objective within the profile's tolerance of the exact optimum, and "

@@ -42,8 +42,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--repeats", type=int, default=3,
                         help="timed repetitions per measurement, minimum kept (default 3)")
     parser.add_argument("--out", default="bench-results", help="output directory")
-    parser.add_argument("--executor", default="serial", choices=["serial", "dask"],
-                        help="where measurements run (dask: one measurement at a time per "
+    parser.add_argument("--executor", default="local", choices=["local", "dask"],
+                        help="as in 'comet-opt simulate': local (this process, one "
+                             "measurement at a time) or dask (one measurement at a time per "
                              "worker)")
     parser.add_argument("--scheduler", default=None,
                         help="Dask scheduler address (default: a local cluster)")
@@ -53,7 +54,7 @@ def add_arguments(parser) -> None:
                         metavar="B", help="batch sizes for the batched-solver throughput "
                                           "(none: skip; default 64 1024)")
     parser.add_argument("--hard-timeout", type=float, default=10.0,
-                        help="serial executor: kill a deviation measurement after this many "
+                        help="local executor: kill a deviation measurement after this many "
                              "seconds and count it as failed (0: never; default 10)")
     parser.add_argument("--report-only", action="store_true",
                         help="only regenerate the report from OUT/results.csv")
@@ -148,7 +149,8 @@ def run(args) -> int:
         if args.hard_timeout < 0:
             raise UsageError("--hard-timeout: must be >= 0")
         n = run_benchmark(sets, solvers, profiles, results, args.runs, args.repeats,
-                          args.executor, args.scheduler, args.workers, backends,
+                          "serial" if args.executor == "local" else args.executor,
+                          args.scheduler, args.workers, backends,
                           show_progress=not args.no_progress,
                           hard_timeout=args.hard_timeout or None)
         print(f"{n} new measurements in {results.path}", file=sys.stderr)
