@@ -178,7 +178,8 @@ def run(args) -> int:
     report = write_report(rows, out, s["planners"], sizes, s["scenario"], timing, figures,
                           command, notes)
     print(f"trials: {len(rows)} in {timing['wall_s']:.1f} s wall "
-          f"({timing['jobs']} job(s), {timing['executor']}); figures "
+          f"({timing['jobs']} job(s), {timing['executor']}; CPU {timing['trial_cpu_s']:.1f} s "
+          f"= {timing['trial_cpu_s'] / 2:.1f} s on 2 idle cores); figures "
           f"{timing['figures_s']:.1f} s")
     print(f"csv: {csv_path}")
     print(f"report: {report}")

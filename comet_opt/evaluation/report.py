@@ -315,7 +315,9 @@ def write_report(rows: Sequence[Mapping[str, Any]], out: str | os.PathLike,
              "",
              f"{n_trials} trials ({per_cell} per cell), {timing.get('jobs', 1)} job(s) on "
              f"{timing.get('executor', 'local')}; wall time **{timing.get('wall_s', 0):.1f} s** "
-             f"(sum of trial times {timing.get('trial_s', 0):.1f} s).", "",
+             f"(sum of trial times {timing.get('trial_s', 0):.1f} s, CPU "
+             f"{timing.get('trial_cpu_s', 0):.1f} s: {timing.get('trial_cpu_s', 0) / 2:.1f} s "
+             f"on 2 idle cores).", "",
              "Cells: mean [95 % CI]; the paper's Table III value in italics in parentheses "
              "(corridor only). Rates use Wilson intervals; path length and time to goal are "
              "over successful trials only.", "",

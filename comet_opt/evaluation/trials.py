@@ -134,11 +134,12 @@ def run_trial_spec(spec: TrialSpec, config: EvalConfig) -> dict[str, Any]:
     return row
 
 
-def _run_pair(args: tuple[TrialSpec, EvalConfig]) -> tuple[TrialSpec, dict[str, Any], float]:
+def _run_pair(args: tuple[TrialSpec, EvalConfig]
+              ) -> tuple[TrialSpec, dict[str, Any], float, float]:
     spec, config = args
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row = run_trial_spec(spec, config)
-    return spec, row, time.perf_counter() - t0
+    return spec, row, time.perf_counter() - t0, time.process_time() - c0
 
 
 def run_sweep(specs: Sequence[TrialSpec], config: EvalConfig, jobs: int = 1,
@@ -171,8 +172,9 @@ def run_sweep(specs: Sequence[TrialSpec], config: EvalConfig, jobs: int = 1,
     rows : list of dict
         Sorted by (scenario, peds, planner, seed).
     timing : dict
-        ``wall_s`` (whole sweep), ``trial_s`` (sum of per-trial times), ``trials``, ``jobs``,
-        ``executor``.
+        ``wall_s`` (whole sweep), ``trial_s`` (sum of per-trial wall times), ``trial_cpu_s``
+        (sum of per-trial CPU times of the worker processes: what the sweep costs on idle
+        cores, whatever else runs on the machine), ``trials``, ``jobs``, ``executor``.
     """
     if executor not in ("local", "dask"):
         raise ValueError(f"executor: must be 'local' or 'dask', got {executor!r}")
@@ -180,7 +182,7 @@ def run_sweep(specs: Sequence[TrialSpec], config: EvalConfig, jobs: int = 1,
         raise ValueError("jobs: must be >= 1")
     t0 = time.perf_counter()
     work = [(s, config) for s in specs]
-    results: list[tuple[TrialSpec, dict[str, Any], float]] = []
+    results: list[tuple[TrialSpec, dict[str, Any], float, float]] = []
     total = len(work)
 
     def done(r) -> None:
@@ -220,6 +222,7 @@ def run_sweep(specs: Sequence[TrialSpec], config: EvalConfig, jobs: int = 1,
     results.sort(key=lambda r: r[0])
     rows = [r[1] for r in results]
     timing = {"wall_s": time.perf_counter() - t0, "trial_s": float(sum(r[2] for r in results)),
+              "trial_cpu_s": float(sum(r[3] for r in results)),
               "trials": total, "jobs": jobs, "executor": executor,
               "cpus": os.cpu_count() or 1}
     return rows, timing

@@ -312,13 +312,14 @@ def _formation(size: int, spacing: float, direction: np.ndarray) -> np.ndarray:
 
 def _linear_groups(sizes: list[int], rng: np.random.Generator, params: CometParams,
                    place, heading_of, static_fraction: float, x_range, y_range,
-                   reflect_y: bool) -> LinearCrowd:
+                   reflect_y: bool, speed_range: tuple[float, float] = (0.6, 1.3)
+                   ) -> LinearCrowd:
     group, offset, centre, velocity, cohesion, level = [], [], [], [], [], []
     placed: list[np.ndarray] = []
     for g, size in enumerate(sizes):
         static = rng.random() < static_fraction
         ang = heading_of(rng)
-        speed = 0.0 if static else float(rng.uniform(0.6, 1.3))
+        speed = 0.0 if static else float(rng.uniform(*speed_range))
         d = np.array([math.cos(ang), math.sin(ang)])
         if size >= 2:
             lev = LEVELS[int(rng.integers(0, 3))]
@@ -347,14 +348,16 @@ def _linear_groups(sizes: list[int], rng: np.random.Generator, params: CometPara
 
 
 def corridor(peds: int, seed: int, params: CometParams | None = None, length: float = 20.0,
-             width: float = 8.0, time_limit: float = 60.0) -> Scenario:
+             width: float = 8.0, time_limit: float = 60.0,
+             speed_range: tuple[float, float] = (0.6, 1.3)) -> Scenario:
     """The paper's second experiment (Table III): a corridor with ``peds`` pedestrians.
 
     The robot crosses from ``(1, 0)`` to ``(length - 1, 0)`` along a corridor of ``width``
     (walls at ``y = +-width/2``). Pedestrians come in groups of 1-5 members (sizes uniform) with
     random positions, a pre-assigned cohesion level (uniform over low/medium/high, ``C_tot``
     drawn inside the level's range of ``params``) and a velocity: 45 % walk towards the robot,
-    35 % with it, 10 % cross diagonally (30-60 deg), 10 % stand; speeds 0.6-1.3 m/s. Centres
+    35 % with it, 10 % cross diagonally (30-60 deg), 10 % stand; speeds uniform in
+    ``speed_range`` (default 0.6-1.3 m/s). Centres
     wrap around over ``x in [-3, length + 3]``; nobody starts within 2.5 m of the robot.
     """
     params = CometParams() if params is None else params
@@ -384,7 +387,8 @@ def corridor(peds: int, seed: int, params: CometParams | None = None, length: fl
 
     sizes = _group_sizes(peds, rng)
     crowd = _linear_groups(sizes, rng, params, place, heading_of, 0.10, x_range,
-                           (-half, half), True) if peds else _empty_linear(x_range, half)
+                           (-half, half), True, speed_range) \
+        if peds else _empty_linear(x_range, half)
     walls = np.array([[[x_range[0], -half], [x_range[1], -half]],
                       [[x_range[0], half], [x_range[1], half]]])
     return Scenario("corridor", seed, peds, [1.0, 0.0], [length - 1.0, 0.0], 0.0, walls,

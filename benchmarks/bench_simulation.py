@@ -1,0 +1,90 @@
+"""Cost of the simulation's parts: one DWA step, one CoMet/Frozone deviation step, one trial.
+
+    python benchmarks/bench_simulation.py            # short (~20 s)
+    python benchmarks/bench_simulation.py --long     # more repetitions and crowd sizes
+    python benchmarks/bench_simulation.py --json     # rows as JSON
+
+Prints per-call medians measured side by side in one run, and the trial times per planner on
+the corridor, from which the full Table III sweep's cost on 2 cores follows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+from comet_opt.evaluation.trials import EvalConfig, TrialSpec, run_trial_spec
+from comet_opt.models.profiles import get_profile
+from comet_opt.params import CometParams
+from comet_opt.planners import PlannerContext, RobotLimits, make_planner
+from comet_opt.planners.base import Observation
+from comet_opt.planners.dwa import DWAConfig, dwa_control
+from comet_opt.simulation import corridor, scenario_groups
+from comet_opt.simulation.crowd import linear_state
+from comet_opt.types import Person, RobotState
+
+
+def _observation(peds: int) -> Observation:
+    sc = corridor(peds, 0)
+    P, V = linear_state(sc.crowd, 5.0)
+    people = tuple(Person(int(i), P[k], V[k]) for k, i in enumerate(sc.crowd.ids)
+                   if abs(P[k, 0] - 4.0) < 7.0)
+    robot = RobotState([4.0, 0.0], 0.0, [0.6, 0.0], sc.goal)
+    return Observation(5.0, robot, 0.6, 0.0, people, scenario_groups(sc), sc.walls, 0.2)
+
+
+def _median_us(fn, reps: int) -> float:
+    ts = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return 1e6 * statistics.median(ts)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--long", action="store_true")
+    args = ap.parse_args()
+    reps = 300 if args.long else 60
+    limits = RobotLimits.from_profile(get_profile("turtlebot2"))
+    ctx = PlannerContext(limits, 0.2, CometParams(t_h=3.0, constraint="path"))
+    rows = []
+    for peds in ((10, 30, 50) if not args.long else (10, 20, 30, 40, 50)):
+        obs = _observation(peds)
+        rows.append({"what": "dwa step", "peds": peds, "seen": len(obs.people),
+                     "median_us": _median_us(lambda o=obs: dwa_control(o, limits, DWAConfig()),
+                                             reps)})
+        for name in ("dwa-frozone", "dwa-comet", "mpc-comet"):
+            pl = make_planner(name, ctx)
+            rows.append({"what": f"{name} step", "peds": peds, "seen": len(obs.people),
+                         "median_us": _median_us(lambda p=pl, o=obs: p.step(o), reps)})
+    trials = 6 if args.long else 2
+    cfg = EvalConfig()
+    for name in ("dwa", "dwa-frozone", "dwa-comet", "mpc-comet"):
+        for peds in (10, 50):
+            ts = []
+            for s in range(trials):
+                c0 = time.process_time()
+                run_trial_spec(TrialSpec("corridor", peds, name, s), cfg)
+                ts.append(time.process_time() - c0)
+            rows.append({"what": f"{name} trial (CPU)", "peds": peds, "seen": None,
+                         "median_us": 1e6 * statistics.median(ts)})
+    if args.json:
+        print(json.dumps(rows))
+        return
+    print(f"{'what':28s} {'peds':>5s} {'seen':>5s} {'median':>12s}")
+    for r in rows:
+        v = r["median_us"]
+        txt = f"{v:9.0f} us" if v < 1e5 else f"{v / 1e6:9.2f} s "
+        print(f"{r['what']:28s} {r['peds']:5d} {str(r['seen'] or ''):>5s} {txt:>12s}")
+    per_trial = [r["median_us"] / 1e6 for r in rows if "trial" in r["what"]]
+    est = statistics.mean(per_trial) * 2000 / 2
+    print(f"\nestimated full Table III sweep (2000 trials) on 2 idle cores: {est:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
