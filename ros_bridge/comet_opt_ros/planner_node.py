@@ -132,7 +132,7 @@ class CometPlannerNode(Node):
         self._people_rx: float | None = None
         self._people_stamp = 0.0
         self._last_cmd = (0.0, 0.0)
-        self._last_step = -math.inf
+        self._last_step = -1.0
         self._idle_announced = False
         self._reason = ""
         self.latencies: list[float] = []     # odometry receipt -> command publish (s, wall)
@@ -172,8 +172,10 @@ class CometPlannerNode(Node):
             return
         self._odom_rx = self._now()
         self._odom_rx_wall = time.perf_counter()
+        # one command per period slot, from the first odometry message in the slot
         if self.settings.trigger == "odometry" and \
-                self._odom_rx - self._last_step >= 0.9 * self.settings.period:
+                int(self._odom_rx / self.settings.period) != \
+                int(self._last_step / self.settings.period):
             self.control_step()
 
     def _on_goal(self, msg: PoseStamped) -> None:
