@@ -7,8 +7,17 @@ answer counts only when
    and for ``fallback`` the zone too;
 2. its objective ``|p(phi) - g|`` is within ``objective_tol`` of the exact optimum
    (the *optimality gap* ``objective - objective*``);
-3. it is admissible and optimal according to the independent checker
-   :func:`comet_opt.solvers.exact.verify` at ``feasibility_tol``.
+3. it is admissible according to the independent checker
+   :func:`comet_opt.solvers.exact.verify` at ``feasibility_tol`` (its shapely checks of the
+   returned point or segment: ``*_admissible`` and ``fallback_inside``, as
+   :func:`comet_opt.verification.compare` uses them).
+
+Optimality is judged by the gap to the exact optimum, and the exact reference itself is checked
+with every test of ``verify`` at the strict default tolerance (1e-6 m; ``ref_verified``). The
+optimality and "no solution exists" tests of ``verify`` are not applied to the solver's answer
+at the profile's tolerance: ``verify`` shrinks the zones by ``tol`` for them, so at
+``low_accuracy`` (1 mm) a zone 1-10 mm wide vanishes and correct ``fallback`` and
+``infeasible`` answers would be refuted.
 
 The *primal residual* is measured here, not taken from the solver: the distance of the
 returned target from the reachable circle ``|p - c| = r`` plus the depth of the target inside
@@ -35,8 +44,8 @@ import numpy as np
 
 from comet_opt.solvers.problem import DeviationProblem, DeviationResult
 
-__all__ = ["DeviationCheck", "check_deviation", "primal_residual", "shifted_geometric_mean",
-           "time_stats", "performance_profile", "SHIFT"]
+__all__ = ["DeviationCheck", "check_deviation", "admissible_by_verify", "primal_residual",
+           "shifted_geometric_mean", "time_stats", "performance_profile", "SHIFT"]
 
 #: Shift of the shifted geometric mean (s).
 SHIFT = 10e-6
@@ -90,10 +99,8 @@ def check_deviation(problem: DeviationProblem, reference: DeviationResult,
                     verified: bool | None = None) -> DeviationCheck:
     """Judge ``result`` against the exact ``reference`` (see the module docstring).
 
-    ``verified`` may pass a cached outcome of ``verify`` for this answer.
+    ``verified`` may pass a cached outcome of the admissibility check for this answer.
     """
-    from comet_opt.solvers.exact import verify
-
     residual = primal_residual(problem, result)
     if result.mode != reference.mode:
         return DeviationCheck(False, math.nan, residual,
@@ -110,10 +117,19 @@ def check_deviation(problem: DeviationProblem, reference: DeviationResult,
     if abs(gap) > objective_tol:
         return DeviationCheck(False, gap, residual, f"optimality gap {gap:.3g} m")
     if verified is None:
-        verified = verify(problem, result, tol=feasibility_tol).ok
+        verified = admissible_by_verify(problem, result, feasibility_tol)
     if not verified:
         return DeviationCheck(False, gap, residual, "rejected by verify")
     return DeviationCheck(True, gap, residual, "")
+
+
+def admissible_by_verify(problem: DeviationProblem, result: DeviationResult,
+                         tol: float) -> bool:
+    """The admissibility checks of :func:`~comet_opt.solvers.exact.verify` at ``tol``."""
+    from comet_opt.solvers.exact import verify
+
+    v = verify(problem, result, tol=tol)
+    return all(ok for name, ok in v.checks.items() if "admissible" in name or "inside" in name)
 
 
 def shifted_geometric_mean(times: Sequence[float], shift: float = SHIFT) -> float:

@@ -262,7 +262,8 @@ def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
          + (f" by `{command}`" if command else "") + ".", "",
          "Success = found **and** correct: same mode as the exact solver (and the same "
          "fallback zone), objective within the profile's tolerance of the exact optimum, and "
-         "accepted by the independent checker `verify` (deviation); backend success and first "
+         "admissible by the shapely checks of the independent checker `verify` at the "
+         "profile's feasibility tolerance (deviation); backend success and first "
          "command within the profile's tolerance of converged ipopt (MPC). Times are wall "
          "times of the solver call (minimum over repeats), in microseconds; SGM = shifted "
          f"geometric mean with a {SHIFT * 1e6:.0f} us shift, failures counted at the "
@@ -318,6 +319,11 @@ def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
                 if _profile_plot(rows, kind, p, run, out / png):
                     L += [f"![performance profile {kind} {p} {run}]({png})", ""]
             if kind == "deviation":
+                refs = {(r["testset"], r["case"]): r.get("ref_verified") for r in rows
+                        if r["kind"] == "deviation" and r["profile"] == p}
+                ok = sum(v == "1" for v in refs.values())
+                L += [f"Exact references accepted by every check of `verify` (1e-6 m): "
+                      f"{ok} / {len(refs)}.", ""]
                 L += [f"Success by family and constraint mode ({p}, cold):", ""]
                 L += _family_table(rows, p, "cold")
     L += _throughput_lines(throughput or [])
@@ -329,6 +335,7 @@ def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
     with os.fdopen(fd, "w") as fh:
         fh.write(text)
     path = out / "report.md"
+    os.chmod(tmp, 0o644)
     os.replace(tmp, path)
     (out / "machine.json").write_text(json.dumps(m, indent=1, default=str) + "\n")
     return path

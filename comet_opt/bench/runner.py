@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from .metrics import check_deviation
+from .metrics import admissible_by_verify, check_deviation
 from .profiles import WARM_START_KEYWORD, family_of, get_profile, settings_for
 from .testsets import DeviationCase, TestSet
 
@@ -49,7 +49,8 @@ WARM_START_NAMES = ("warm_start", "phi0", "initial_phi", "x0")
 
 RESULT_FIELDS = [
     "testset", "kind", "case", "family", "constraint", "n_zones", "solver", "solver_family",
-    "profile", "run", "warm_start_used", "status", "mode", "zone", "ref_mode", "success",
+    "profile", "run", "warm_start_used", "status", "mode", "zone", "ref_mode", "ref_verified",
+    "success",
     "reason", "variant_success", "objective", "ref_objective", "gap", "residual",
     "control_error", "time_s", "solver_time_s", "iterations", "settings",
 ]
@@ -220,15 +221,23 @@ class ReferenceCache:
         return self.exact[case.name]
 
     def verify(self, case: DeviationCase, result, tol: float) -> bool:
-        from comet_opt.solvers.exact import verify
-
         ref = self.reference(case)
         same = (result.mode == ref.mode and result.zone == ref.zone and result.phi is not None
                 and ref.phi is not None and abs(float(result.phi) - float(ref.phi)) <= 1e-12)
         key = (case.name, tol) if same else (case.name, tol, result.mode, result.zone,
                                               None if result.phi is None else float(result.phi))
         if key not in self.verified:
-            self.verified[key] = bool(verify(case.problem, ref if same else result, tol=tol).ok)
+            self.verified[key] = admissible_by_verify(case.problem, ref if same else result,
+                                                      tol)
+        return self.verified[key]
+
+    def reference_verified(self, case: DeviationCase) -> bool:
+        """Every check of ``verify`` on the exact answer at its default tolerance (1e-6 m)."""
+        from comet_opt.solvers.exact import verify
+
+        key = (case.name, "reference")
+        if key not in self.verified:
+            self.verified[key] = bool(verify(case.problem, self.reference(case)).ok)
         return self.verified[key]
 
 
@@ -291,7 +300,8 @@ def _deviation_rows(chunk: Chunk, cache: ReferenceCache,
                 if dt > profile.time_limit:     # failed on time anyway: do not repeat
                     break
             row = _row_base(chunk, case, run, settings, used)
-            row.update(ref_mode=ref.mode, ref_objective=ref.objective, time_s=best)
+            row.update(ref_mode=ref.mode, ref_objective=ref.objective, time_s=best,
+                       ref_verified=cache.reference_verified(case))
             if err is not None or res is None:
                 row.update(status="error", success=False, reason=err or "no result")
             else:

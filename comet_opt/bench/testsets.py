@@ -129,6 +129,7 @@ def save_testset(testset: TestSet, path: str | Path) -> Path:
         fh.write(json.dumps({"testset": testset.name, "meta": testset.meta}) + "\n")
         for case in testset.cases:
             fh.write(json.dumps(case.to_json()) + "\n")
+    os.chmod(tmp, 0o644)
     os.replace(tmp, path)
     return path
 
