@@ -209,9 +209,13 @@ def _profile_plot(rows, kind: str, profile: str, run: str, path: Path) -> bool:
         T[i, j] = _f(r, "time_s")
         S[i, j] = r["success"] == "1"
     taus, rho = performance_profile(T, S)
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    colours = plt.get_cmap("tab20").colors
+    styles = ("-", "--", "-.", ":")
     for j, s in enumerate(solvers):
-        ax.step(taus, rho[:, j], where="post", label=s)
+        ax.step(taus, rho[:, j], where="post", label=s, color=colours[j % len(colours)],
+                linestyle=styles[(j // len(colours)) % len(styles)] if j >= len(colours)
+                else styles[j % 2], linewidth=1.6)
     ax.set_xscale("log")
     ax.set_ylim(0, 1.02)
     ax.set_xlabel("tau: time / best time on the problem")
@@ -249,8 +253,15 @@ def _throughput_lines(tp: list[dict[str, Any]]) -> list[str]:
 
 def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
                  testsets: Sequence[Any] = (), throughput: list[dict[str, Any]] | None = None,
-                 command: str = "", machine: dict[str, Any] | None = None) -> Path:
-    """Write ``report.md`` and the performance-profile PNGs into ``out_dir``."""
+                 command: str | Sequence[str] = "", machine: dict[str, Any] | None = None
+                 ) -> Path:
+    """Write ``report.md`` and the performance-profile PNGs into ``out_dir``.
+
+    ``command``: the command line(s) that produced the results (several for a results file
+    filled by several runs).
+    """
+    commands = [command] if isinstance(command, str) else list(command)
+    commands = [c for c in commands if c]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     m = machine or machine_info()
@@ -259,7 +270,8 @@ def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
     runs = [r for r in ("cold", "warm") if any(x["run"] == r for x in rows)]
     L = ["# comet-opt solver benchmark", "",
          f"Generated {_dt.datetime.now(_dt.UTC):%Y-%m-%d %H:%M UTC}"
-         + (f" by `{command}`" if command else "") + ".", "",
+         + (" from the results of " + "; ".join(f"`{c}`" for c in commands)
+            if commands else "") + ".", "",
          "Success = found **and** correct: same mode as the exact solver (and the same "
          "fallback zone), objective within the profile's tolerance of the exact optimum, and "
          "admissible by the shapely checks of the independent checker `verify` at the "

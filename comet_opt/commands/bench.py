@@ -162,8 +162,13 @@ def run(args) -> int:
         throughput = batched_throughput(args.throughput) + \
             batched_throughput(args.throughput[-1:], constraint="path")
         tp_path.write_text(json.dumps(throughput, indent=1) + "\n")
-    command = "comet-opt bench " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
-        if len(sys.argv) > 1 and sys.argv[1] == NAME else "comet-opt bench"
-    report = write_report(results.rows(), out, sets, throughput, command)
+    log = out / "commands.txt"                  # every measuring run, for the report
+    if not args.report_only:
+        command = "comet-opt bench " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
+            if len(sys.argv) > 1 and sys.argv[1] == NAME else "comet-opt bench (API)"
+        with log.open("a") as fh:
+            fh.write(command + "\n")
+    commands = log.read_text().splitlines() if log.exists() else []
+    report = write_report(results.rows(), out, sets, throughput, commands)
     print(report)
     return 0
