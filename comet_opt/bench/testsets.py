@@ -351,9 +351,9 @@ def deviation_cases(n_per_family: int, seed: int = 0,
 #: Named test sets: name -> (description, problems per family and constraint mode).
 NAMED_SETS: dict[str, tuple[str, int]] = {
     "tiny": ("2 deviation problems per family and mode (20 in all), for tests", 2),
-    "deviation": ("deviation problems, N per family and mode (--n, default 20)", 20),
+    "deviation": ("deviation problems, N per family and mode (--n, default 3)", 3),
     "verify": ("the problems of 'comet-opt verify' (comet_opt.verification.verify_suite: "
-               "half random, half adversarial), 10 N in all", 20),
+               "half random, half adversarial), 10 N in all", 3),
 }
 
 

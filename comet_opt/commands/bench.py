@@ -28,9 +28,9 @@ def add_arguments(parser) -> None:
                         help="test sets: tiny, deviation, verify, mpc or a .jsonl file "
                              "(default: deviation mpc)")
     parser.add_argument("--n", type=int, default=None,
-                        help="deviation problems per family and constraint mode (default 20; "
-                             "tiny: 2)")
-    parser.add_argument("--mpc-n", type=int, default=30, help="MPC stage problems (default 30)")
+                        help="deviation problems per family and constraint mode (default 3, "
+                             "30 problems; tiny: 2)")
+    parser.add_argument("--mpc-n", type=int, default=20, help="MPC stage problems (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
     parser.add_argument("--solvers", nargs="+", default=None,
                         help="deviation solvers (default: every registered, installed one)")
