@@ -96,7 +96,9 @@ def parse_deviation_problem(data: Any) -> DeviationProblem:
                                 or not math.isfinite(coh)):
             raise InputError(f"zones[{k}].cohesion: expected a finite number or null")
         zones.append(Zone(np.asarray(poly, float), coh))
-    constraint = data.get("constraint", "endpoint")
+    constraint = data.get("constraint")
+    if constraint is None:
+        constraint = "endpoint"
     if constraint not in ("endpoint", "path"):
         raise InputError(f"constraint: must be 'endpoint' or 'path', got {constraint!r}")
     cap = data.get("fallback_max_cohesion")
