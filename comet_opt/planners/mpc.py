@@ -4,11 +4,12 @@ Each step the adapter computes CoMet's deviation exactly as DWA + CoMet does
 (:func:`~comet_opt.planners.deviation.comet_scene_problem`, with the same ``max_deviation``
 choice), and hands the :class:`~comet_opt.solvers.mpc.MPCController` the deviation result,
 the group PFZs (moving with their groups' mean velocities, eq. 13) and, because the MPC avoids
-zones rather than people, one inflated zone per other person within ``near`` metres, moving
-with that person's velocity. In ``fallback`` mode the MPC may enter the chosen group's zone
-(its own rule). A braking fallback of the controller (solver failure) counts as "no admissible
-command" (a freeze, SPEC §7). The controller's time budget is set to 1 s so that results do not
-depend on the machine's speed (determinism of the sweep).
+zones rather than people and a PFZ is where a group will be after ``t_h``, one zone per person
+within ``near`` metres at their current position (inflated by robot + person radius, i.e.
+contact), moving with that person's velocity. In ``fallback`` mode the MPC may enter the
+chosen group's zone (its own rule). A braking fallback of the controller (solver failure)
+counts as "no admissible command" (a freeze, SPEC §7). The controller's time budget is set to
+1 s so that results do not depend on the machine's speed (determinism of the sweep).
 """
 
 from __future__ import annotations
@@ -85,10 +86,7 @@ class MPCCometPlanner:
         n = len(problem.zones) - (2 if self.max_deviation is not None and problem.zones else 0)
         zones = list(problem.zones[:n])
         vel = [np.asarray(v, float) for v in velocities[:n]]
-        covered = {i for m in members[:n] for i in m}
-        for p in obs.people:
-            if p.id in covered:
-                continue
+        for p in obs.people:          # bodies now (PFZs are where groups will be in t_h)
             if float(np.hypot(*(p.position - obs.robot.position))) <= self.near:
                 zones.append(inflate(p.position, self.params, None))
                 vel.append(p.velocity)
