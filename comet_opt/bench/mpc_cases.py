@@ -1,13 +1,14 @@
 """MPC test cases captured from closed-loop simulation runs, and their measurement.
 
-Capture (:func:`capture_mpc_cases`): a corridor scenario of the simulation
-(:func:`comet_opt.simulation.scenario.corridor`, constant-velocity groups) is run closed loop:
-each control period the CoMet planner (:func:`comet_opt.planner.plan`) gives the deviation and
-the group freezing zones (moved with their group's mean velocity over the horizon, eq. 13),
-:class:`~comet_opt.solvers.mpc.MPCController` computes the command, and a unicycle integrates
-it. Every ``every``-th step the :class:`~comet_opt.solvers.mpc_ocp.StageProblem` handed to the
-backend is stored: the state ``x0``, the reference ``REF``, the selected zone half-spaces ``ZP``
-for every stage, and the warm start (the shifted previous solution ``X_guess``, ``U_guess``).
+Capture (:func:`capture_mpc_cases`): corridor scenarios
+(:func:`comet_opt.simulation.scenario.corridor`, constant-velocity groups) are run by the
+simulation (:func:`comet_opt.simulation.simulator.run_trial`) with its ``mpc-comet`` planner:
+each control period the CoMet deviation and the freezing zones (moved with their group's mean
+velocity over the horizon, eq. 13) go to :class:`~comet_opt.solvers.mpc.MPCController`, and the
+simulator integrates the command. Every ``every``-th step the
+:class:`~comet_opt.solvers.mpc_ocp.StageProblem` handed to the backend is stored: the state
+``x0``, the reference ``REF``, the selected zone half-spaces ``ZP`` for every stage, and the
+warm start (the shifted previous solution ``X_guess``, ``U_guess``).
 
 Measurement: every MPC backend is compiled once per profile with the capture's settings
 (horizon, step, zones, formulation) and the profile's tolerances, then solves each stage
@@ -82,15 +83,13 @@ class MPCCase:
 
 def build_mpc_set(n: int, seed: int = 0, peds: int = 20, every: int = 5,
                   name: str = "mpc"):
-    """The named ``mpc`` test set: ``n`` stage problems captured from corridor runs."""
+    """The named ``mpc`` test set: ``n`` stage problems captured from simulation runs."""
     from .testsets import TestSet
 
-    cases, dropped = capture_mpc_cases(n, seed, peds, every)
-    return TestSet(name, cases, {"generator": "comet_opt.bench.mpc_cases", "robot": "turtlebot4",
-                                 "mpc_settings": dict(CAPTURE_SETTINGS), "scenario": "corridor",
-                                 "peds": peds, "seed": seed, "every": every,
-                                 "capture_backend": "ipopt",
-                                 "dropped_without_reference": dropped})
+    cases, dropped, meta = capture_mpc_cases(n, seed, peds, every)
+    return TestSet(name, cases, {"generator": "comet_opt.bench.mpc_cases", **meta,
+                                 "scenario": "corridor", "peds": peds, "seed": seed,
+                                 "every": every, "dropped_without_reference": dropped})
 
 
 def mpc_backend_names() -> list[str]:
@@ -102,84 +101,98 @@ def mpc_backend_names() -> list[str]:
     return list(available_backends())
 
 
-def _zone_velocities(sp, people) -> np.ndarray:
-    """Velocity of each zone of the CoMet problem: its group's mean velocity (eq. 13)."""
-    vel = np.zeros((len(sp.zones), 2))
-    by_id = {p.id: p for p in people}
-    for rep in sp.reports:
-        if rep.zone_index is None:
-            continue
-        vs = [by_id[i].velocity for i in rep.group.ids if i in by_id]
-        if vs:
-            vel[rep.zone_index] = np.mean(vs, axis=0)
-    return vel
-
-
 def _constrained_zones(ZP: np.ndarray) -> int:
     """Zone slots of ``ZP`` (rows ``n_x, n_y, c`` per slot) used at some stage."""
     ZP = np.asarray(ZP, float)
     return int(np.sum(np.any((ZP[0::3] != 0.0) | (ZP[1::3] != 0.0), axis=1)))
 
 
-def capture_mpc_cases(n_cases: int, seed: int = 0, peds: int = 20, every: int = 3,
-                      backend: str = "ipopt", robot: str = "turtlebot4",
-                      max_steps: int = 600) -> tuple[list[MPCCase], int]:
-    """Run corridor trials closed loop and keep every ``every``-th stage problem.
+class _RecordingPlanner:
+    """Wraps the simulation's ``mpc-comet`` planner and keeps every ``every``-th stage problem
+    its controller hands to the backend (one ``step`` verb, as every planner)."""
 
-    Stage problems that constrain no zone, or on which the converged reference (ipopt,
-    ``tol = 1e-10``) fails, are left out; returns the cases and the number left out for want
-    of a reference.
+    def __init__(self, inner, every: int, sink: list) -> None:
+        self.inner, self.every, self.sink, self.k = inner, every, sink, 0
+
+    def step(self, observation):
+        cmd = self.inner.step(observation)
+        self.k += 1
+        lp = self.inner.controller.last_problem
+        if self.k % self.every == 0 and lp is not None and _constrained_zones(lp.ZP) > 0:
+            self.sink.append((self.k, lp))
+        return cmd
+
+
+def capture_mpc_cases(n_cases: int, seed: int = 0, peds: int = 20, every: int = 5,
+                      robot: str = "turtlebot4", horizon: int = 20, dt: float = 0.1,
+                      max_trials: int = 40) -> tuple[list[MPCCase], int, dict[str, Any]]:
+    """Run corridor trials of the simulation closed loop and keep stage problems.
+
+    The simulation (:func:`comet_opt.simulation.simulator.run_trial`) drives its ``mpc-comet``
+    planner (:class:`comet_opt.planners.mpc.MPCCometPlanner`, horizon ``horizon``, step
+    ``dt``) through corridor scenarios with ``peds`` pedestrians; every ``every``-th stage
+    problem that constrains a zone is kept when the converged reference (ipopt,
+    ``tol = 1e-10``) solves it. Returns the cases, the number dropped for want of a reference,
+    and the metadata needed to rebuild the same OCP (robot profile and MPC settings).
     """
-    from comet_opt.models.profiles import get_profile as robot_profile
-    from comet_opt.params import CometParams
-    from comet_opt.planner import plan
-    from comet_opt.simulation.crowd import LinearCrowdModel
-    from comet_opt.simulation.scenario import corridor
-    from comet_opt.solvers.mpc import MPCController, MPCObservation, MPCSettings, make_backend
-    from comet_opt.types import Person, RobotState
+    from dataclasses import asdict
 
-    prof = robot_profile(robot)
-    settings = MPCSettings(backend=backend, **CAPTURE_SETTINGS)
-    reference = make_backend("ipopt", prof, MPCSettings(backend="ipopt", tol=1e-10,
-                                                        max_iter=3000, **CAPTURE_SETTINGS))
-    params = CometParams()
+    from comet_opt.models.profiles import get_profile as robot_profile
+    from comet_opt.planners.base import PlannerContext, RobotLimits
+    from comet_opt.planners.registry import make_planner
+    from comet_opt.simulation.scenario import corridor
+    from comet_opt.simulation.simulator import SimConfig, run_trial
+    from comet_opt.solvers.mpc import make_backend
+
+    limits = RobotLimits.from_profile(robot_profile(robot))
+    cfg = SimConfig(dt=dt)
     cases: list[MPCCase] = []
-    trial = dropped = 0
-    while len(cases) < n_cases and trial < 50:
-        scen = corridor(peds, seed + trial)
-        crowd = LinearCrowdModel(scen.crowd)
-        ctrl = MPCController(prof, settings)
-        x = np.array([*scen.start, scen.heading, 0.0, 0.0])
-        for step in range(max_steps):
-            P, V = crowd.observe()
-            people = [Person(int(i), P[k], V[k]) for k, i in enumerate(crowd.ids)
-                      if np.all(np.isfinite(P[k]))]
-            h = float(x[2])
-            v_int = prof.max_v * np.array([math.cos(h), math.sin(h)])
-            sp = plan(RobotState(x[:2], h, v_int, scen.goal), people, params)
-            obs = MPCObservation(x, scen.goal, sp.comet, list(sp.zones),
-                                 _zone_velocities(sp, people))
-            cmd = ctrl.step(obs)
-            if step > 0 and step % every == 0 and ctrl.last_problem is not None \
-                    and _constrained_zones(ctrl.last_problem.ZP) > 0:
-                lp = ctrl.last_problem
-                if not reference.solve(lp).success:       # no converged reference: not a case
-                    dropped += 1
-                    continue
-                cases.append(MPCCase(f"corridor{peds}-s{seed + trial}-t{step:04d}", "corridor",
-                                     np.asarray(lp.x0, float), np.asarray(lp.REF, float),
-                                     np.asarray(lp.ZP, float), np.asarray(lp.X_guess, float),
-                                     np.asarray(lp.U_guess, float)))
-                if len(cases) >= n_cases:
-                    break
-            dt = settings.dt
-            x = np.array([x[0] + cmd.v * math.cos(x[2]) * dt, x[1] + cmd.v * math.sin(x[2]) * dt,
-                          x[2] + cmd.omega * dt, cmd.v, cmd.omega])
-            crowd.advance(dt)
-            if float(np.hypot(*(x[:2] - scen.goal))) < 0.3:
+    dropped = 0
+    meta: dict[str, Any] = {}
+    reference = None
+    for trial in range(max_trials):
+        if len(cases) >= n_cases:
+            break
+        ctx = PlannerContext(limits, dt, seed=seed + trial, options={"mpc_horizon": horizon})
+        inner = make_planner("mpc-comet", ctx)
+        sink: list = []
+        run_trial(corridor(peds, seed + trial), _RecordingPlanner(inner, every, sink), limits,
+                  cfg, "mpc-comet")
+        ctrl = inner.controller
+        if reference is None:
+            st = ctrl.settings
+            meta = {"robot_profile": asdict(ctrl.profile), "planner": "mpc-comet",
+                    "planner_backend": st.backend,
+                    "mpc_settings": {"N": st.N, "dt": st.dt, "formulation": st.formulation,
+                                     "max_zones": st.max_zones}}
+            reference = make_backend("ipopt", ctrl.profile, _settings(
+                meta["mpc_settings"], backend="ipopt", tol=1e-10, max_iter=3000))
+        for k, lp in sink:
+            if len(cases) >= n_cases:
                 break
-        trial += 1
-    return cases, dropped
+            if not reference.solve(lp).success:          # no converged reference: no case
+                dropped += 1
+                continue
+            cases.append(MPCCase(f"corridor{peds}-s{seed + trial}-t{k:04d}", "corridor",
+                                 np.asarray(lp.x0, float), np.asarray(lp.REF, float),
+                                 np.asarray(lp.ZP, float), np.asarray(lp.X_guess, float),
+                                 np.asarray(lp.U_guess, float)))
+    return cases, dropped, meta
+
+
+def _settings(shape: dict[str, Any], **kw):
+    from comet_opt.solvers.mpc import MPCSettings
+
+    return MPCSettings(**shape, **kw)
+
+
+def _robot_profile(meta: dict[str, Any]):
+    from comet_opt.models.profiles import RobotProfile
+    from comet_opt.models.profiles import get_profile as robot_profile
+
+    if "robot_profile" in meta:
+        return RobotProfile(**meta["robot_profile"])
+    return robot_profile(meta.get("robot", "turtlebot4"))
 
 
 def mpc_settings(profile_name: str, backend: str, meta: dict[str, Any]):
@@ -215,7 +228,6 @@ def _residual(case: MPCCase, sol, ocp, rollout) -> float:
 def mpc_rows(chunk, progress: Callable[[int], None] | None = None
              ) -> Iterator[dict[str, Any]]:
     """Measure one MPC chunk (``chunk.solver`` is ``mpc:<backend>``)."""
-    from comet_opt.models.profiles import get_profile as robot_profile
     from comet_opt.solvers.mpc import make_backend
     from comet_opt.solvers.mpc_ocp import OCP, rollout_function
 
@@ -223,7 +235,7 @@ def mpc_rows(chunk, progress: Callable[[int], None] | None = None
 
     backend = chunk.solver.split(":", 1)[1]
     meta = chunk.meta
-    prof = robot_profile(meta.get("robot", "turtlebot4"))
+    prof = _robot_profile(meta)
     settings, tol = mpc_settings(chunk.profile, backend, meta)
     bench_profile = get_profile(chunk.profile)
     ocp = OCP(prof, settings)

@@ -261,7 +261,7 @@ def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
     filled by several runs).
     """
     commands = [command] if isinstance(command, str) else list(command)
-    commands = [c for c in commands if c]
+    commands = list(dict.fromkeys(c for c in commands if c))     # in order, once each
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     m = machine or machine_info()
