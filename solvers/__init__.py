@@ -1,15 +1,21 @@
 """Deviation solvers and the MPC behind one small interface (in the style of qpsolvers).
 
 Every deviation solver is a function ``solve(problem, **settings) -> DeviationResult``
-registered under a name. ``available_solvers`` lists those whose backend imports here;
-:func:`solve_deviation` dispatches by name and raises :class:`SolverNotFound` naming the
-installed ones and the pip extra that adds a missing one.
+registered under a name with its *kind*: ``exact`` (the closed-form reference), ``program``
+(a constrained program solved by a real solver; ``qp-*`` are the documented half-space
+variant), or ``batched`` (the exact algorithm vectorised). The table below names every
+built-in solver without importing it; :func:`available_solvers` lists those whose backend is
+installed (found by ``importlib.util.find_spec``, so listing is cheap), :func:`solve_deviation`
+dispatches by name and raises :class:`SolverNotFound` naming the installed ones and the pip extra
+that adds a missing one. The MPC lives in :mod:`comet_opt.solvers.mpc`.
 """
 
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from collections.abc import Callable
+from typing import NamedTuple
 
 from .problem import (
     CometOptError,
@@ -24,73 +30,115 @@ from .problem import (
 
 __all__ = [
     "CometOptError", "DeviationProblem", "DeviationResult", "ProblemError", "SolverError",
-    "SolverNotFound", "Zone", "wrap_angle", "available_solvers", "solve_deviation",
-    "register_solver", "SOLVER_EXTRAS",
+    "SolverNotFound", "Zone", "wrap_angle", "SolverInfo", "available_solvers", "solver_info",
+    "registered_solvers",
+    "solver_function", "solve_deviation", "register_solver", "unregister_solver",
+    "SOLVER_EXTRAS", "KINDS",
 ]
 
-#: name -> (module, function, pip extra that provides the backend)
-_REGISTRY: dict[str, tuple[str, str, str | None]] = {
-    "exact": ("comet_opt.solvers.exact", "solve", None),
-}
-#: Solver modules that register more names when imported (each guards its own imports).
-_PLUGIN_MODULES: tuple[str, ...] = (
-    "comet_opt.solvers.miqcp_scip",
-    "comet_opt.solvers.nlp_casadi",
-    "comet_opt.solvers.halfspace_qp",
-    "comet_opt.solvers.qp_osqp_",
-)
-SOLVER_EXTRAS: dict[str, str | None] = {
-    "miqcp": "global",
-    "nlp-ipopt": None, "nlp-fatrop": None, "nlp-sqp": None,
-    "qp-daqp": "qp", "qp-quadprog": "qp", "qp-osqp": None, "qp-clarabel": "qp",
-    "qp-piqp": "qp", "qp-proxqp": "qp", "qp-highs": "qp", "qp-osqp-direct": None,
+KINDS = ("exact", "program", "batched")
+
+
+class SolverInfo(NamedTuple):
+    """A registered deviation solver."""
+
+    module: str
+    function: str = "solve"
+    extra: str | None = None          # pip extra of comet-opt that installs the backend
+    kind: str = "program"             # one of KINDS
+    requires: tuple[str, ...] = ()    # importable modules the backend needs
+    description: str = ""
+
+
+_QP = "half-space QP variant (target in the disk; qpsolvers backend {})"
+_REGISTRY: dict[str, SolverInfo] = {
+    "exact": SolverInfo("comet_opt.solvers.exact", "solve", None, "exact", (),
+                        "closed form (SPEC §6)"),
+    "batched": SolverInfo("comet_opt.solvers.batched", "solve", None, "batched", (),
+                          "closed form, numpy-vectorised over problems"),
+    "torch-batched": SolverInfo("comet_opt.solvers.batched_torch", "solve", "torch", "batched",
+                                ("torch",), "closed form, torch-vectorised (GPU if present)"),
+    "miqcp": SolverInfo("comet_opt.solvers.miqcp_scip", "solve", "global", "program",
+                        ("pyscipopt",), "global MIQCP (SCIP)"),
+    **{f"nlp-{b}": SolverInfo("comet_opt.solvers.nlp_casadi", f"solve_{b}", None, "program",
+                              ("casadi",), f"dual separating-hyperplane NLP (casadi {b})")
+       for b in ("ipopt", "fatrop", "sqp")},
+    **{f"qp-{b}": SolverInfo("comet_opt.solvers.halfspace_qp", f"solve_{b}",
+                             None if b == "osqp" else "qp", "program", ("qpsolvers", mod),
+                             _QP.format(b))
+       for b, mod in (("daqp", "daqp"), ("quadprog", "quadprog"), ("osqp", "osqp"),
+                      ("clarabel", "clarabel"), ("piqp", "piqp"), ("proxqp", "proxsuite"),
+                      ("highs", "highspy"))},
+    "qp-osqp-direct": SolverInfo("comet_opt.solvers.qp_osqp_", "solve_osqp_direct", None,
+                                 "program", ("osqp",),
+                                 "half-space QP variant (osqp set up once, then updated)"),
 }
 _loaded: dict[str, Callable[..., DeviationResult]] = {}
 
 
-def register_solver(name: str, module: str, function: str = "solve",
-                    extra: str | None = None) -> None:
+def register_solver(name: str, module: str, function: str = "solve", extra: str | None = None,
+                    kind: str = "program", requires: tuple[str, ...] = (),
+                    description: str = "") -> None:
     """Register a deviation solver ``module.function`` under ``name``."""
-    _REGISTRY[name] = (module, function, extra)
+    if kind not in KINDS:
+        raise ValueError(f"kind: must be one of {KINDS}, got {kind!r}")
+    _REGISTRY[name] = SolverInfo(module, function, extra, kind, tuple(requires), description)
+    _loaded.pop(name, None)
 
 
-def _load(name: str) -> Callable[..., DeviationResult] | None:
+def unregister_solver(name: str) -> None:
+    """Remove a solver registered with :func:`register_solver` (no error if absent)."""
+    _REGISTRY.pop(name, None)
+    _loaded.pop(name, None)
+
+
+def solver_info(name: str) -> SolverInfo:
+    """The registry entry of ``name`` (raises :class:`SolverNotFound`)."""
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise SolverNotFound(f"solver {name!r} is not registered; available: "
+                             f"{', '.join(available_solvers())}") from None
+
+
+def _installed(info: SolverInfo) -> bool:
+    try:
+        return all(importlib.util.find_spec(m) is not None for m in info.requires)
+    except (ImportError, ValueError):
+        return False
+
+
+def registered_solvers() -> dict[str, SolverInfo]:
+    """A copy of the registry: name -> :class:`SolverInfo`, installed or not."""
+    return dict(_REGISTRY)
+
+
+def available_solvers(kind: str | None = None) -> list[str]:
+    """Names of the registered solvers whose backend is installed (optionally of one kind)."""
+    return [n for n, info in _REGISTRY.items()
+            if (kind is None or info.kind == kind) and _installed(info)]
+
+
+#: solver name -> the pip extra that installs its backend (None: a core dependency).
+SOLVER_EXTRAS: dict[str, str | None] = {n: i.extra for n, i in _REGISTRY.items()}
+
+
+def solver_function(name: str) -> Callable[..., DeviationResult]:
+    """The callable behind ``name`` (imports its module on first use)."""
     if name in _loaded:
         return _loaded[name]
-    module, function, _ = _REGISTRY[name]
+    info = solver_info(name)
     try:
-        fn = getattr(importlib.import_module(module), function)
-    except ImportError:
-        return None
+        fn = getattr(importlib.import_module(info.module), info.function)
+    except ImportError as exc:
+        hint = f" (pip install 'comet-opt[{info.extra}]')" if info.extra else ""
+        raise SolverNotFound(f"solver {name!r} is not installed{hint}: {exc}; available: "
+                             f"{', '.join(available_solvers())}") from None
     _loaded[name] = fn
     return fn
-
-
-def _plugins() -> None:
-    for mod in _PLUGIN_MODULES:
-        try:
-            importlib.import_module(mod)
-        except ImportError:
-            pass
-
-
-def available_solvers() -> list[str]:
-    """Names of the registered solvers whose backend is installed."""
-    _plugins()
-    return [name for name in _REGISTRY if _load(name) is not None]
 
 
 def solve_deviation(problem: DeviationProblem, solver: str = "exact",
                     **settings) -> DeviationResult:
     """Solve ``problem`` with the named solver."""
-    _plugins()
-    if solver not in _REGISTRY:
-        raise SolverNotFound(
-            f"solver {solver!r} is not registered; available: {', '.join(available_solvers())}")
-    fn = _load(solver)
-    if fn is None:
-        extra = _REGISTRY[solver][2]
-        hint = f" (pip install 'comet-opt[{extra}]')" if extra else ""
-        raise SolverNotFound(f"solver {solver!r} is not installed{hint}; available: "
-                             f"{', '.join(available_solvers())}")
-    return fn(problem, **settings)
+    return solver_function(solver)(problem, **settings)

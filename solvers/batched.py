@@ -25,7 +25,7 @@ import numpy as np
 from .problem import DeviationProblem, DeviationResult
 
 __all__ = ["MODE_NAMES", "PackedBatch", "BatchResult", "pack_batch", "solve_batch",
-           "solve_many"]
+           "solve_many", "solve"]
 
 #: Mode codes of :class:`BatchResult`.
 MODE_NAMES = ("free", "avoid", "fallback", "infeasible")
@@ -242,3 +242,13 @@ def solve_many(problems: Sequence[DeviationProblem], chunk: int = 512
                     m, phi, problems[i].point(phi), int(res.zone[j]) if m == "fallback"
                     else None, float(res.objective[j]), None, solver="batched")
     return [r for r in results if r is not None]
+
+
+def solve(problem: DeviationProblem) -> DeviationResult:
+    """One problem through the batched code path (registered as ``batched``)."""
+    import time
+
+    t0 = time.perf_counter()
+    res = solve_many([problem])[0]
+    res.solve_time = time.perf_counter() - t0
+    return res

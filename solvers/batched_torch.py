@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from . import register_solver
 from .batched import MODE_NAMES, BatchResult, PackedBatch, pack_batch
 from .problem import DeviationProblem, DeviationResult
 
@@ -267,4 +266,3 @@ def compare_with_numpy(problems: Sequence[DeviationProblem],
     return Agreement(n, sm, sz, dphi, dobj)
 
 
-register_solver("torch-batched", __name__, "solve", "torch")

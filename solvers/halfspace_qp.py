@@ -59,7 +59,6 @@ from typing import Any, Protocol
 import numpy as np
 import qpsolvers
 
-from . import register_solver
 from .problem import DeviationProblem, DeviationResult, ProblemError
 from .programs import Stage, StageOutcome, run_stages, zone_violation
 
@@ -507,7 +506,3 @@ solve_piqp = _make("piqp")
 solve_proxqp = _make("proxqp")
 solve_highs = _make("highs")
 
-for _name in QP_BACKENDS:
-    if _name in qpsolvers.available_solvers:
-        register_solver(f"qp-{_name}", __name__, f"solve_{_name}", "qp")
-del _name

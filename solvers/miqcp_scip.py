@@ -41,7 +41,6 @@ from dataclasses import dataclass
 import numpy as np
 import pyscipopt
 
-from . import register_solver
 from .problem import DeviationProblem, DeviationResult, ProblemError
 from .programs import Stage, StageOutcome, run_stages
 
@@ -177,4 +176,3 @@ def solve(problem: DeviationProblem, **settings) -> DeviationResult:
                       extras={"formulation": "miqcp"})
 
 
-register_solver("miqcp", __name__, "solve", "global")

@@ -45,7 +45,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from . import register_solver
 from .problem import DeviationProblem, DeviationResult, ProblemError, wrap_angle
 from .programs import Stage, StageOutcome, angular_bound, run_stages, stage_violation
 
@@ -288,6 +287,3 @@ def solve_sqp(problem: DeviationProblem, **settings) -> DeviationResult:
     return solve(problem, **{**settings, "method": "sqp"})
 
 
-register_solver("nlp-ipopt", __name__, "solve_ipopt", None)
-register_solver("nlp-fatrop", __name__, "solve_fatrop", None)
-register_solver("nlp-sqp", __name__, "solve_sqp", None)

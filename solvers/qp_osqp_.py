@@ -23,7 +23,6 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from . import register_solver
 from .halfspace_qp import QpAnswer, StageQp, solve, unconstrained_feasible
 
 __all__ = ["OSQP_SETTINGS", "OsqpDirectBackend", "solve_osqp_direct"]
@@ -104,4 +103,3 @@ def solve_osqp_direct(problem, **settings):
     return solve(problem, **{**settings, "backend": "osqp-direct"})
 
 
-register_solver("qp-osqp-direct", __name__, "solve_osqp_direct", None)

@@ -48,8 +48,7 @@ def wrong_solver(monkeypatch):
     monkeypatch.setitem(sys.modules, mod.__name__, mod)
     register_solver("wrong", mod.__name__, "solve")
     yield "wrong"
-    solvers._REGISTRY.pop("wrong", None)
-    solvers._loaded.pop("wrong", None)
+    solvers.unregister_solver("wrong")
 
 
 @pytest.fixture(scope="module")
@@ -218,5 +217,4 @@ def test_hard_timeout_kills_a_hanging_solver(tmp_path, monkeypatch, tiny):
             assert (r["status"] == "killed") == dense
             assert (r["success"] == "1") == (not dense)
     finally:
-        solvers._REGISTRY.pop("hangs", None)
-        solvers._loaded.pop("hangs", None)
+        solvers.unregister_solver("hangs")

@@ -11,7 +11,7 @@ from comet_opt.solvers import DeviationProblem, available_solvers, solve_deviati
 from comet_opt.solvers.exact import verify
 from comet_opt.verification import adversarial_cases, compare, cross_check
 
-PROGRAMS = [s for s in available_solvers() if s != "exact"]
+PROGRAMS = available_solvers(kind="program")
 CIRCLE = [s for s in PROGRAMS if not s.startswith("qp-")]
 VARIANT = [s for s in PROGRAMS if s.startswith("qp-")]
 SQUARE = [[0.5, -0.5], [1.5, -0.5], [1.5, 0.5], [0.5, 0.5]]

@@ -118,35 +118,17 @@ def _fmt(v: Any) -> str:
 
 # --------------------------------------------------------------------------- solvers
 def deviation_solver_names() -> list[str]:
-    """Every registered deviation solver whose backend is installed (plus ``torch-batched``
-    when torch imports)."""
+    """Every registered deviation solver whose backend is installed."""
     from comet_opt.solvers import available_solvers
 
-    names = list(available_solvers())
-    try:
-        from comet_opt.solvers import batched_torch  # noqa: F401
-    except ImportError:
-        pass
-    else:
-        if "torch-batched" not in names:
-            names.append("torch-batched")
-    return names
+    return list(available_solvers())
 
 
 def _deviation_function(name: str) -> Callable[..., Any]:
     """The callable behind a registered solver name (for signatures and direct calls)."""
-    if name == "torch-batched":
-        from comet_opt.solvers.batched_torch import solve
+    from comet_opt.solvers import solver_function
 
-        return solve
-    from comet_opt import solvers
-
-    loader = getattr(solvers, "_load", None)
-    fn = loader(name) if loader is not None and name in getattr(solvers, "_REGISTRY", {}) \
-        else None
-    if fn is not None:
-        return fn
-    return lambda problem, **kw: solvers.solve_deviation(problem, name, **kw)
+    return solver_function(name)
 
 
 def _warm_keyword(fn: Callable[..., Any], solver: str = "") -> str | None:

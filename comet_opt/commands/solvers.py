@@ -7,35 +7,22 @@ import json
 NAME = "solvers"
 HELP = "list the deviation solvers: installed ones and the pip extra for missing ones"
 
-_FORMULATION = {"exact": "closed form (SPEC §6)", "miqcp": "global MIQCP (SCIP)",
-                "nlp": "dual separating-hyperplane NLP (casadi, local, multi-start)",
-                "qp": "half-space QP variant (target in the disk)"}
-
 
 def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print a JSON list")
 
 
-def _formulation(name: str) -> str:
-    for key, text in _FORMULATION.items():
-        if name == key or name.startswith(key + "-"):
-            return text
-    return ""
-
-
 def run(args) -> int:
-    from comet_opt.solvers import SOLVER_EXTRAS, available_solvers
+    from comet_opt.solvers import available_solvers, registered_solvers
 
-    installed = available_solvers()
-    rows = [{"name": n, "installed": True, "extra": SOLVER_EXTRAS.get(n),
-             "formulation": _formulation(n)} for n in installed]
-    rows += [{"name": n, "installed": False, "extra": e, "formulation": _formulation(n)}
-             for n, e in SOLVER_EXTRAS.items() if n not in installed]
+    installed = set(available_solvers())
+    rows = [{"name": n, "kind": info.kind, "installed": n in installed, "extra": info.extra,
+             "formulation": info.description} for n, info in registered_solvers().items()]
     if args.json:
         print(json.dumps(rows))
         return 0
     for r in rows:
         state = "installed" if r["installed"] else (
             f"missing: pip install 'comet-opt[{r['extra']}]'" if r["extra"] else "missing")
-        print(f"{r['name']:<16}{state:<40}{r['formulation']}")
+        print(f"{r['name']:<16}{r['kind']:<9}{state:<40}{r['formulation']}")
     return 0
