@@ -228,6 +228,10 @@ def _draw_scene(ax, trajectories, upto: int | None = None) -> None:
     for w in sc.walls:
         ax.plot(w[:, 0], w[:, 1], "k-", lw=2)
     P = first.people_position if upto is None else first.people_position[:upto + 1]
+    P = P.copy()
+    if P.shape[0] > 1:                     # break the traces where people wrap around
+        jump = np.hypot(*(P[1:] - P[:-1]).transpose(2, 0, 1)) > 1.0
+        P[1:][jump] = np.nan
     for i in range(P.shape[1]):
         ax.plot(P[:, i, 0], P[:, i, 1], "-", color="0.8", lw=0.6)
     if upto is not None:

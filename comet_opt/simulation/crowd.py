@@ -138,8 +138,12 @@ def import_pysocialforce():
     root = logging.getLogger()
     level, handlers = root.level, list(root.handlers)
     existed = Path("file.log").exists()
-    import pysocialforce  # noqa: PLC0415
-
+    disabled = logging.root.manager.disable
+    logging.disable(logging.INFO)          # matplotlib logs while it imports under DEBUG
+    try:
+        import pysocialforce  # noqa: PLC0415
+    finally:
+        logging.disable(disabled)
     for h in list(root.handlers):
         if h not in handlers:
             root.removeHandler(h)
