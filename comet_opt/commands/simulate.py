@@ -149,7 +149,7 @@ def run(args) -> int:
         bar.close()
     csv_path = write_csv(rows, out / "trials.csv")
     figures: list[str] = []
-    sizes = sorted({int(r["peds"]) for r in rows}) if s["scenario"] == "replay" else s["peds"]
+    sizes = s["peds"]
     t_fig = time.perf_counter()
     pic_spec = TrialSpec(s["scenario"], max(s["peds"]), s["planners"][0], args.seed)
     scenario = build_scenario(pic_spec, config)

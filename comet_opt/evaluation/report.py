@@ -156,7 +156,8 @@ def table3_markdown(rows: Sequence[Mapping[str, Any]], planners: Sequence[str],
                                        "min_distance", "time_to_goal", "intrusions_low",
                                        "intrusions_medium", "intrusions_high",
                                        "rms_ang_jerk"))
-    lines = ["| Metric | Planner | " + " | ".join(f"{n} peds" for n in sizes) + " |",
+    head = " | ".join(f"{n} peds" if n > 0 else "all" for n in sizes)
+    lines = ["| Metric | Planner | " + head + " |",
              "|---|---|" + "---|" * len(sizes)]
     digits = {"avg_deviation_deg": 1, "frozen": 2, "path_length_norm": 2}
     for m in metrics:
@@ -170,7 +171,7 @@ def table3_markdown(rows: Sequence[Mapping[str, Any]], planners: Sequence[str],
                 cells.append(c)
             lines.append(f"| {LABELS[m]} | {p} | " + " | ".join(cells) + " |")
     lines += ["", "Beyond Table III (same trials):", "",
-              "| Metric | Planner | " + " | ".join(f"{n} peds" for n in sizes) + " |",
+              "| Metric | Planner | " + head + " |",
               "|---|---|" + "---|" * len(sizes)]
     for m, d in (("success", 2), ("collision", 2), ("freeze_events", 2),
                  ("min_distance", 2), ("time_to_goal", 1), ("intrusions_low", 2),

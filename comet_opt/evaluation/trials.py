@@ -128,9 +128,8 @@ def run_trial_spec(spec: TrialSpec, config: EvalConfig) -> dict[str, Any]:
     """
     tr = simulate_spec(spec, config)
     row: dict[str, Any] = asdict(spec)
-    if spec.scenario == "replay":
-        row["peds"] = tr.scenario.peds
     row.update(trial_metrics(tr, config.comet_params().static_speed))
+    row["crowd_people"] = int(tr.people_ids.size)      # replay: distinct people in the window
     return row
 
 
