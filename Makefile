@@ -21,7 +21,8 @@ $(STAMP): $(BIN)/python pyproject.toml
 venv: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/comet-opt example
+	$(BIN)/comet-opt example --out out/example
+	$(BIN)/comet-opt simulate --preset quick --out out/simulate
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
