@@ -19,14 +19,13 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseArray
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from .conversions import pose_array_from_positions
+from .spin import spin_node
 
 __all__ = ["CrowdScenario", "SCENARIOS", "FakeCrowd", "main"]
 
@@ -128,16 +127,7 @@ class FakeCrowd(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run comet_opt_ros fake_crowd [--ros-args -p scenario:=low_cohesion]``."""
-    rclpy.init(args=sys.argv if args is None else args)
-    node = FakeCrowd()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(FakeCrowd, args)
 
 
 if __name__ == "__main__":

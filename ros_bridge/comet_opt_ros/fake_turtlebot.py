@@ -19,17 +19,16 @@ import math
 import sys
 from dataclasses import dataclass, field
 
-import rclpy
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 
 from .conversions import seconds_to_time, state_to_odometry, twist_values
+from .spin import spin_node
 
 __all__ = ["UnicycleBase", "FakeTurtleBot", "main"]
 
@@ -130,16 +129,7 @@ class FakeTurtleBot(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run comet_opt_ros fake_turtlebot [--ros-args -p publish_clock:=true ...]``."""
-    rclpy.init(args=sys.argv if args is None else args)
-    node = FakeTurtleBot()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(FakeTurtleBot, args)
 
 
 if __name__ == "__main__":
