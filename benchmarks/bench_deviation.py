@@ -85,7 +85,7 @@ def main(argv=None) -> int:
             n_b = args.batch if nz <= 10 else args.batch // 10
             reps = [probs[i % len(probs)] for i in range(n_b)]
             t0 = time.perf_counter()
-            chunk = 2048 if nz <= 5 else 256
+            chunk = 1024 if nz <= 5 else 256
             packed = [pack_batch(reps[i:i + chunk]) for i in range(0, n_b, chunk)]
             t_pack = time.perf_counter() - t0
             t0 = time.perf_counter()

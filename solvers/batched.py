@@ -117,6 +117,31 @@ def _pick(phis, ok, phi_g, has_goal):
     return np.isfinite(best), np.argmin(key, axis=1)
 
 
+def _membership(A, b, c, r, U, path, tol):
+    """Blocked (in the batch's mode) and closed-inside flags, ``(B, Z, T)``, of the targets in
+    directions ``U`` (B, T, 2) for zones ``A`` (B, Z, E, 2), ``b`` (B, Z, E)."""
+    Px = (c[:, 0:1] + r[:, None] * U[..., 0])[:, None, None, :]       # (B, 1, 1, T)
+    Py = (c[:, 1:2] + r[:, None] * U[..., 1])[:, None, None, :]
+    S = A[..., 0, None] * Px
+    S += A[..., 1, None] * Py
+    S -= b[..., None]
+    Smax = S.max(axis=2)                                              # (B, Z, T)
+    inside = Smax <= tol[:, None, None]
+    if not path:
+        return Smax < -tol[:, None, None], inside
+    num = (b - np.einsum("bzek,bk->bze", A, c))[..., None]           # (B, Z, E, 1)
+    den = A[..., 0, None] * U[:, None, None, :, 0]
+    den += A[..., 1, None] * U[:, None, None, :, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = num / den
+    up = np.where(den > 1e-15, ratio, np.inf).min(axis=2)
+    lo = np.where(den < -1e-15, ratio, -np.inf).max(axis=2)
+    bad = ((np.abs(den) <= 1e-15) & (num <= tol[:, None, None, None])).any(axis=2)
+    Uc = np.minimum(up, r[:, None, None])
+    Lc = np.maximum(lo, 0.0)
+    return (Uc - Lc > tol[:, None, None]) & ~bad, inside
+
+
 def solve_batch(batch: PackedBatch) -> BatchResult:
     """Solve every problem of ``batch`` exactly (vectorised over problems)."""
     c, v, g = batch.c, batch.v, batch.g
@@ -138,13 +163,16 @@ def solve_batch(batch: PackedBatch) -> BatchResult:
     sq = np.sqrt(np.maximum(disc, 0.0))
     ok = (disc >= -1e-12 * qa * (r * r)[:, None, None]) & batch.valid[..., None]
     parts = []
+    has_cut = np.zeros(batch.valid.shape, bool)                       # (B, Z)
     for sign in (-1.0, 1.0):
         t = (-qb + sign * sq) / np.where(qa > 0, qa, 1.0)
         m = ok & (t >= -1e-12) & (t <= 1 + 1e-12)
+        has_cut |= m.any(axis=2)
         P = rel + t[..., None] * e
         parts.append(np.where(m, np.arctan2(P[..., 1], P[..., 0]), np.nan).reshape(B, -1))
     if batch.path:
         m = batch.valid[..., None] & (d2 <= (r * r)[:, None, None] * (1 + 1e-12)) & (d2 > 1e-24)
+        has_cut |= m.any(axis=2)
         parts.append(np.where(m, np.arctan2(rel[..., 1], rel[..., 0]), np.nan).reshape(B, -1))
     cuts = np.concatenate(parts, axis=1)
     # compact: move the real cuts to the front and drop the columns no problem uses
@@ -160,28 +188,20 @@ def solve_batch(batch: PackedBatch) -> BatchResult:
     phis = np.where(finite, phis, 0.0)
     a = alpha0[:, None] + phis
     U = np.stack([np.cos(a), np.sin(a)], axis=-1)                     # (B, T, 2)
-    # endpoint membership (closed and open) of every test point in every zone
-    Px = (c[:, 0:1] + r[:, None] * U[..., 0])[:, None, None, :]       # (B, 1, 1, T)
-    Py = (c[:, 1:2] + r[:, None] * U[..., 1])[:, None, None, :]
-    S = batch.A[..., 0, None] * Px
-    S += batch.A[..., 1, None] * Py
-    S -= batch.b[..., None]
-    Smax = S.max(axis=2)                                              # (B, Z, T)
-    inside = (Smax <= tol[:, None, None]) & batch.valid[..., None]
-    if not batch.path:
-        blocked = (Smax < -tol[:, None, None]) & batch.valid[..., None]
-    else:
-        num = (batch.b - np.einsum("bzek,bk->bze", batch.A, c))[..., None]   # (B, Z, E, 1)
-        den = batch.A[..., 0, None] * U[:, None, None, :, 0]
-        den += batch.A[..., 1, None] * U[:, None, None, :, 1]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = num / den
-        up = np.where(den > 1e-15, ratio, np.inf).min(axis=2)
-        lo = np.where(den < -1e-15, ratio, -np.inf).max(axis=2)
-        bad = ((np.abs(den) <= 1e-15) & (num <= tol[:, None, None, None])).any(axis=2)
-        Uc = np.minimum(up, r[:, None, None])
-        Lc = np.maximum(lo, 0.0)
-        blocked = (Uc - Lc > tol[:, None, None]) & ~bad & batch.valid[..., None]
+    # A zone without cuts is in one state on the whole circle: test it at phi = 0 only, and
+    # give the full (zone x edge x test point) evaluation to the zones with cuts.
+    blocked0, inside0 = _membership(batch.A, batch.b, c, r, U[:, :1], batch.path, tol)
+    blocked = np.repeat(blocked0 & batch.valid[..., None], phis.shape[1], axis=2)
+    inside = np.repeat(inside0 & batch.valid[..., None], phis.shape[1], axis=2)
+    z_cut = int(has_cut.sum(axis=1).max()) if has_cut.size else 0
+    if z_cut:
+        zsel = np.argsort(~has_cut, axis=1, kind="stable")[:, :z_cut]   # (B, Zc)
+        A_c = np.take_along_axis(batch.A, zsel[:, :, None, None], axis=1)
+        b_c = np.take_along_axis(batch.b, zsel[:, :, None], axis=1)
+        bl_c, in_c = _membership(A_c, b_c, c, r, U, batch.path, tol)
+        ok_c = np.take_along_axis(batch.valid, zsel, axis=1)[..., None]
+        np.put_along_axis(blocked, zsel[:, :, None], bl_c & ok_c, axis=1)
+        np.put_along_axis(inside, zsel[:, :, None], in_c & ok_c, axis=1)
     nblocked = blocked.sum(axis=1)                                    # (B, T)
     mode = np.full(B, _INFEASIBLE)
     pick = np.zeros(B, int)
