@@ -100,27 +100,21 @@ def cut_angles(problem: DeviationProblem, packed: PackedZones | None = None) -> 
     c = problem.position
     r = problem.radius
     s = (pz.b - pz.A @ c) / r
-    m = np.abs(s) <= 1.0
-    parts = []
-    if m.any():
-        sm = s[m]
-        ac = np.arccos(sm)
-        w = r * np.sqrt(1.0 - sm * sm)
-        tc = T[m] @ c - tV[m]
-        Lm = L[m] + 1e-12
-        bm = beta[m]
-        tp = tc + w
-        tn = tc - w
-        parts.append((bm + ac)[(tp >= -1e-12) & (tp <= Lm)])
-        parts.append((bm - ac)[(tn >= -1e-12) & (tn <= Lm)])
+    hit = np.abs(s) <= 1.0
+    ac = np.arccos(np.clip(s, -1.0, 1.0))
+    w = r * np.sqrt(np.maximum(1.0 - s * s, 0.0))
+    tc = T @ c - tV
+    tp = tc + w
+    tn = tc - w
+    ok = np.concatenate([hit & (tp >= -1e-12) & (tp <= L + 1e-12),
+                         hit & (tn >= -1e-12) & (tn <= L + 1e-12)])
+    parts = [np.concatenate([beta + ac, beta - ac])[ok]]
     if problem.constraint == "path":
         rx = pz.V[:, 0] - c[0]
         ry = pz.V[:, 1] - c[1]
         d2 = rx * rx + ry * ry
         inside = (d2 <= r * r * (1 + 1e-12)) & (d2 > 1e-24)
         parts.append(np.arctan2(ry[inside], rx[inside]))
-    if not parts:
-        return np.zeros(0)
     ang = np.concatenate(parts) if len(parts) > 1 else parts[0]
     return (ang - (problem.heading - math.pi)) % _TWO_PI - math.pi
 
