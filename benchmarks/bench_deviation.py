@@ -2,7 +2,10 @@
 
 Prints median and p90 microseconds per solve for 1, 5, 10, 20 and 50 zones in both constraint
 modes, measured side by side in one run, and the batched entry point's throughput. Zones are
-inflated random crowds' PFZs (octagon-inflated hulls of 1-4 people, so 8-12 edges each).
+inflated random crowds' PFZs (octagon-inflated hulls of 1-4 people, so 8-12 edges each) in
+front of a robot at 1 m/s with t_h = 2 s. ``not free`` is the share of problems whose current
+trajectory is blocked; ``exact-blocked`` times the exact solver on those alone (mode free is
+decided by one point test and returns early).
 
     python benchmarks/bench_deviation.py [--json] [--out FILE.json] [--repeats N]
 """
@@ -75,12 +78,19 @@ def main(argv=None) -> int:
     for constraint in ("endpoint", "path"):
         for nz in (1, 5, 10, 20, 50):
             probs = [crowd_problem(rng, nz, constraint) for _ in range(args.problems)]
-            for p in probs:        # build the packed half-spaces once, outside the timing
-                solve(p)
+            modes = [solve(p).mode for p in probs]   # also packs the half-spaces once
+            blocked = [p for p, m in zip(probs, modes, strict=True) if m != "free"]
+            share = round(len(blocked) / len(probs), 2)
             for name, fn in (("exact", solve), ("grid-3600", brute_force)):
                 med, p90 = time_each(fn, probs, args.repeats)
                 rows.append({"zones": nz, "constraint": constraint, "solver": name,
-                             "median_us": round(med, 2), "p90_us": round(p90, 2)})
+                             "median_us": round(med, 2), "p90_us": round(p90, 2),
+                             "blocked_share": share})
+            if blocked:   # the problems that need the full solve (not mode free)
+                med, p90 = time_each(solve, blocked, args.repeats)
+                rows.append({"zones": nz, "constraint": constraint, "solver": "exact-blocked",
+                             "median_us": round(med, 2), "p90_us": round(p90, 2),
+                             "blocked_share": 1.0})
             # batched throughput
             n_b = args.batch if nz <= 10 else args.batch // 10
             reps = [probs[i % len(probs)] for i in range(n_b)]
@@ -94,7 +104,8 @@ def main(argv=None) -> int:
             dt = time.perf_counter() - t0
             rows.append({"zones": nz, "constraint": constraint, "solver": "batched",
                          "median_us": round(dt / n_b * 1e6, 3), "p90_us": None,
-                         "problems_per_s": round(n_b / dt), "pack_s": round(t_pack, 3)})
+                         "problems_per_s": round(n_b / dt), "pack_s": round(t_pack, 3),
+                         "blocked_share": share})
     meta = {"python": sys.version.split()[0], "numpy": np.__version__,
             "machine": platform.machine(), "processor": platform.processor()}
     if args.out:
@@ -103,15 +114,15 @@ def main(argv=None) -> int:
         print(json.dumps(rows))
         return 0
     print(f"exact deviation solver vs a {GRID}-angle grid (us per solve; {meta})")
-    print(f"{'constraint':<10}{'zones':>6}  {'solver':<10}{'median':>10}{'p90':>10}"
-          f"{'ratio':>8}{'problems/s':>12}")
+    print(f"{'constraint':<10}{'zones':>6}  {'solver':<14}{'median':>10}{'p90':>10}"
+          f"{'ratio':>8}{'problems/s':>12}{'not free':>10}")
     base = {(r["constraint"], r["zones"]): r["median_us"] for r in rows if r["solver"] == "exact"}
     for r in rows:
         ratio = r["median_us"] / base[(r["constraint"], r["zones"])]
         p90 = "" if r["p90_us"] is None else f"{r['p90_us']:.1f}"
         pps = r.get("problems_per_s", "")
-        print(f"{r['constraint']:<10}{r['zones']:>6}  {r['solver']:<10}{r['median_us']:>10.2f}"
-              f"{p90:>10}{ratio:>8.2f}{pps:>12}")
+        print(f"{r['constraint']:<10}{r['zones']:>6}  {r['solver']:<14}{r['median_us']:>10.2f}"
+              f"{p90:>10}{ratio:>8.2f}{pps:>12}{r['blocked_share']:>10.2f}")
     return 0
 
 

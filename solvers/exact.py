@@ -32,6 +32,7 @@ __all__ = ["solve", "Certificate", "Verification", "verify", "blocked_mask", "in
            "cut_angles", "PackedZones"]
 
 _TWO_PI = 2.0 * math.pi
+_PHI0 = np.zeros(1)
 
 
 @dataclass(frozen=True)
@@ -188,6 +189,13 @@ def solve(problem: DeviationProblem) -> DeviationResult:
     """Solve the deviation problem exactly (SPEC §6 modes, tried in order)."""
     t0 = time.perf_counter()
     pz = PackedZones.of(problem)
+    if not blocked_mask(problem, _PHI0, pz).any():          # mode free: no cut needed
+        r = problem.radius
+        tx = problem.position[0] + r * math.cos(problem.heading)
+        ty = problem.position[1] + r * math.sin(problem.heading)
+        return DeviationResult("free", 0.0, np.array([tx, ty]), None,
+                               math.hypot(tx - problem.goal[0], ty - problem.goal[1]),
+                               Certificate(problem), solve_time=time.perf_counter() - t0)
     g = problem.goal_phi
     cuts = cut_angles(problem, pz)
     phis = np.concatenate([[0.0, 0.0 if g is None else g], cuts])
@@ -238,14 +246,15 @@ class Certificate:
     """
 
     problem: DeviationProblem = field(repr=False)
-    raw_cuts: np.ndarray = field(repr=False)
+    raw_cuts: np.ndarray | None = field(default=None, repr=False)
 
     @cached_property
     def cuts(self) -> np.ndarray:
-        """Sorted, de-duplicated cut deviations in (-pi, pi]."""
-        if self.raw_cuts.size == 0:
-            return self.raw_cuts
-        return np.unique(np.round(wrap_angle(self.raw_cuts), 15))
+        """Sorted, de-duplicated cut deviations in (-pi, pi] (computed on first access)."""
+        raw = cut_angles(self.problem) if self.raw_cuts is None else self.raw_cuts
+        if raw.size == 0:
+            return raw
+        return np.unique(np.round(wrap_angle(raw), 15))
 
     @cached_property
     def _arcs(self):
