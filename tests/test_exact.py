@@ -27,7 +27,7 @@ def test_free_when_current_trajectory_enters_no_zone(constraint):
     assert r.objective == pytest.approx(math.hypot(7, 1))
     assert verify(p, r).ok
     # the certificate of an early "free" answer is computed on demand
-    assert len(r.certificate.cuts) == 2 and len(r.certificate.free_intervals()) == 1
+    assert len(r.certificate.cuts) == 0 and r.certificate.free_intervals() == [(-math.pi, math.pi)]
 
 
 @pytest.mark.parametrize("constraint", ["endpoint", "path"])
