@@ -25,10 +25,13 @@ from comet_opt.planners import (
 from comet_opt.planners.deviation import outside_cone_zones
 from comet_opt.planners.dwa import (
     DWAConfig,
+    calc_admissible,
     calc_dynamic_window,
+    calc_free_distance,
     calc_wall_gaps,
     dwa_control,
     predict_trajectories,
+    window_admissible,
 )
 from comet_opt.solvers import solve_deviation
 from comet_opt.solvers.problem import DeviationProblem
@@ -77,14 +80,39 @@ def test_wall_gap_is_distance_to_the_segment_minus_the_radius():
 def test_dwa_steers_around_a_person_ahead_and_relaxed_ids_drop_the_margin():
     p = Person(1, [1.4, 0.0], [0.0, 0.0])
     cmd, info = dwa_control(_obs([p]), LIMITS, DWAConfig(), 0.3)
-    assert cmd.admissible and info["admissible"] < info["candidates"]
+    # 0.9 m of free way is enough to brake from 0.56 m/s: all admissible, not all conflict-free
+    assert cmd.admissible and info["admissible"] == info["candidates"]
+    assert info["conflict_free"] < info["candidates"]
     assert abs(cmd.w) > 0.1                               # turns away rather than straight
     # two people leaving a 1.3 m gap straight ahead: contact fits, the 0.25 m margin does not
     a, b = Person(1, [1.6, 0.65], [0, 0]), Person(2, [1.6, -0.65], [0, 0])
     cfg = DWAConfig(obstacle_cost_gain=0.0)
     _, strict = dwa_control(_obs([a, b]), LIMITS, cfg, 0.3)
     _, relaxed = dwa_control(_obs([a, b]), LIMITS, cfg, 0.3, relaxed_ids=frozenset({1, 2}))
-    assert relaxed["admissible"] > strict["admissible"]
+    assert relaxed["conflict_free"] > strict["conflict_free"]
+
+
+def test_admissible_means_the_robot_can_brake_before_contact():
+    # Fox et al. 1997: v dt + v^2 / (2 a) <= dist(v, w); TurtleBot 2: a = 0.3 m/s^2, dt 0.2 s
+    V = np.array([0.0, 0.3, 0.5, 0.7])
+    need = V * 0.2 + V ** 2 / 0.6                          # 0, 0.21, 0.517, 0.957 m
+    ok = calc_admissible(V, np.full(4, 0.6), LIMITS, 0.2)
+    assert ok.tolist() == [True, True, True, False] and need[2] <= 0.6 < need[3]
+    # a body 1.2 m ahead (gap 0.72 m): braking distances decide, the person's motion does not
+    walker = Person(1, [1.2, 0.0], [-1.0, 0.0])
+    times = DWAConfig().times
+    X, Y, _ = predict_trajectories(0.0, 0.0, 0.0, V, np.zeros(4), times)
+    gaps = np.hypot(X - 1.2, Y) - (LIMITS.radius + 0.3)
+    free = calc_free_distance(V, times, gaps)
+    # 0.3 m/s drives 0.6 m in the 2 s rollout and never touches; faster ones stop at the last
+    # sample before contact (0.7 m of the 0.723 m)
+    assert free[0] == free[1] == np.inf
+    np.testing.assert_allclose(free[2:], [0.7, 0.7])
+    # so standing still in front of a walker is admissible, but it is not conflict-free
+    cmd, info = dwa_control(_obs([walker], v=0.0), LIMITS, DWAConfig(), 0.3)
+    assert cmd.admissible and info["admissible"] == info["candidates"]
+    assert info["conflict_free"] < info["candidates"]
+    assert window_admissible(_obs([walker], v=0.0), LIMITS)
 
 
 def test_dwa_reports_a_freeze_when_nothing_is_admissible():

@@ -131,7 +131,9 @@ def test_empty_corridor_every_planner_goes_straight_to_the_goal(planner):
 
 
 def test_wall_of_people_dwa_freezes_and_comet_passes_through_the_low_cohesion_group():
-    sc = wall_of_people(members=4, spacing=1.4, walking=0.8, cohesion=1.5)
+    # a standing wall: a walking one of non-reacting people moves past the robot whatever it
+    # does, so only a standing one tells a planner that halts from one that goes through
+    sc = wall_of_people(members=4, spacing=1.4, walking=0.0, cohesion=1.5)
     dwa = trial_metrics(run_trial(sc, make_planner("dwa", _ctx()), LIMITS))
     tr = run_trial(sc, make_planner("dwa-comet", _ctx()), LIMITS)
     comet = trial_metrics(tr)
@@ -142,7 +144,7 @@ def test_wall_of_people_dwa_freezes_and_comet_passes_through_the_low_cohesion_gr
 
 
 def test_comet_with_a_cohesion_cap_never_picks_a_high_cohesion_group_as_fallback():
-    sc = wall_of_people(members=4, spacing=1.4, walking=0.8, cohesion=7.0)
+    sc = wall_of_people(members=4, spacing=1.4, walking=0.0, cohesion=7.0)
     ctx = PlannerContext(LIMITS, 0.2, PARAMS.with_(fallback_max_cohesion=PARAMS.tau_low))
     m = trial_metrics(run_trial(sc, make_planner("dwa-comet", ctx), LIMITS))
     # no candidate group: no fallback, and the robot freezes in front of the wall like DWA
@@ -170,3 +172,32 @@ def test_reactive_pedestrians_see_the_robot(tmp_path, monkeypatch):
     assert lateral > 0.2
     assert root.level == level and root.handlers == handlers
     assert not (tmp_path / "file.log").exists()
+
+
+def _standing_group(dy: float, vx: float = 0.0):
+    """The ROS bridge's ``high_cohesion`` scene: three people 0.5 m apart near the straight
+    line to the goal (``dy`` shifts them sideways), standing or walking head-on at ``vx``."""
+    from comet_opt.simulation.scenario import LinearCrowd, Scenario
+
+    P = np.array([[4.0, -0.35 + dy], [4.0, 0.45 + dy], [4.4, 0.05 + dy]])
+    crowd = LinearCrowd(np.arange(1, 4), np.zeros(3, int), P - P.mean(0), P.mean(0)[None],
+                        np.array([[vx, 0.0]]), np.array([5.5]), ("high",), (-1e3, 1e3),
+                        (-50.0, 50.0), True)
+    return Scenario("standing", 0, 3, [0.0, 0.0], [7.0, 0.0], 0.0, np.zeros((0, 2, 2)), 40.0,
+                    crowd)
+
+
+@pytest.mark.parametrize("planner", ["dwa", "dwa-frozone", "dwa-comet"])
+@pytest.mark.parametrize("dy", [0.0, 0.2, -0.3])
+def test_no_stall_in_front_of_a_standing_group_with_the_spec_defaults(planner, dy):
+    # The ROS helper's bug: with SPEC's default constants (t_h 1 s, endpoint, inflation 0.5,
+    # sensing_x_min 0.5) dwa-comet stopped 0.3 m short of the group's margin and stayed there
+    # (plain DWA too: its goal term was a heading only and every predicted margin violation
+    # was inadmissible). It must now go round the group to the goal without freezing.
+    ctx = PlannerContext(LIMITS, 0.2, CometParams(),
+                         options={"grouping": "perceived", "max_deviation": math.pi / 2})
+    tr = run_trial(_standing_group(dy), make_planner(planner, ctx), LIMITS)
+    m = trial_metrics(tr)
+    assert m["success"] and not m["frozen"] and not m["collision"]
+    assert m["min_distance"] >= 0.2                   # the social margin, less sampling
+    assert m["time_to_goal"] < 20.0

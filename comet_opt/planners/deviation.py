@@ -41,23 +41,24 @@ import numpy as np
 
 from comet_opt.cohesion import group_cohesion
 from comet_opt.freezing_zone import (
+    frozone_zone,
     group_is_potentially_freezing,
     group_zone,
     in_sensing_box,
+    potentially_freezing_people,
     to_robot_frame,
 )
 from comet_opt.groups import classify_groups
 from comet_opt.params import CometParams
-from comet_opt.planner import frozone_deviation
 from comet_opt.solvers import solve_deviation
-from comet_opt.solvers.problem import DeviationProblem, DeviationResult, Zone
+from comet_opt.solvers.problem import DeviationProblem, DeviationResult, Zone, wrap_angle
 from comet_opt.types import Group, Person, RobotState
 
 from .base import Command, Observation, PlannerContext, RobotLimits
 from .dwa import DWAConfig, dwa_control
 
 __all__ = ["GROUPINGS", "DeviationDWA", "outside_cone_zones", "wall_zones", "scene_groups",
-           "comet_scene_problem", "intended_robot"]
+           "comet_scene_problem", "frozone_scene_deviation", "intended_robot"]
 
 GROUPINGS = ("oracle", "perceived")
 
@@ -173,6 +174,46 @@ def comet_scene_problem(robot: RobotState, groups: Sequence[tuple[Group, float |
     return problem, members, velocities
 
 
+def frozone_scene_deviation(robot: RobotState, people: Sequence[Person], params: CometParams,
+                            max_deviation: float | None, walls: np.ndarray | None = None,
+                            wall_inflation: float = 0.2) -> tuple[str, float | None]:
+    """Frozone's ``(mode, phi_froz)`` (eqs. 1-4, SPEC §6) with the same extra zones as CoMet.
+
+    The Frozone PFZ of the potentially freezing people is the problem's only person zone;
+    when it exists the :func:`wall_zones` and the two :func:`outside_cone_zones` are added
+    exactly as in :func:`comet_scene_problem`, so ``phi_1`` (the ``avoid`` solution) looks
+    ahead only and never points into a wall. ``phi_2`` (towards the nearest potentially
+    freezing person) is taken only when ``|phi_2| <= max_deviation``. Modes: ``free``,
+    ``phi_1``, ``phi_2``, ``infeasible`` (as :func:`comet_opt.planner.frozone_deviation`).
+    """
+    pf = potentially_freezing_people(robot, sorted(people, key=lambda p: p.id), params)
+    zone = frozone_zone(pf, params)
+    if zone is None:
+        return "free", 0.0
+    zones = [zone]
+    if walls is not None and len(walls):
+        zones += wall_zones(walls, wall_inflation)
+    if max_deviation is not None:
+        zones += outside_cone_zones(robot, float(np.hypot(*robot.velocity)) * params.t_h,
+                                    max_deviation)
+    prob = DeviationProblem(robot.position, robot.velocity, robot.goal, params.t_h,
+                            tuple(zones), params.constraint)
+    res = solve_deviation(prob, "exact")
+    if res.mode == "free":
+        return "free", 0.0
+    phi_1 = res.phi if res.mode == "avoid" else None
+    d = np.array([np.hypot(*(p.position - robot.position)) for p in pf])
+    rel = pf[int(np.argmin(d))].position - robot.position
+    phi_2: float | None = wrap_angle(math.atan2(rel[1], rel[0]) - prob.heading)
+    if abs(phi_2) <= 1e-12 or (max_deviation is not None and abs(phi_2) > max_deviation):
+        phi_2 = None
+    if phi_1 is None and phi_2 is None:
+        return "infeasible", None
+    if phi_2 is None or (phi_1 is not None and abs(phi_1) <= abs(phi_2)):
+        return "phi_1", float(phi_1)
+    return "phi_2", float(phi_2)
+
+
 class DeviationDWA:
     """DWA steered by CoMet's or Frozone's deviation (module docstring).
 
@@ -228,11 +269,9 @@ class DeviationDWA:
         robot = intended_robot(obs, self.limits.max_v)
         people: list[Person] = list(obs.people)
         if self.method == "frozone":
-            res = frozone_deviation(robot, people, self.params)
-            phi = res.phi
-            if phi is not None and self.max_deviation is not None:
-                phi = float(np.clip(phi, -self.max_deviation, self.max_deviation))
-            return res.mode, phi, frozenset()
+            mode, phi = frozone_scene_deviation(robot, people, self.params, self.max_deviation,
+                                                obs.walls, self.limits.radius)
+            return mode, phi, frozenset()
         groups = scene_groups(obs, self.params, self.grouping)
         problem, members, _ = comet_scene_problem(robot, groups, self.params,
                                                   self.max_deviation, obs.walls,

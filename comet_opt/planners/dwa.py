@@ -7,14 +7,33 @@ chains them. Every candidate command ``(v, w)`` of the dynamic window is rolled 
 times, so one control step is a handful of array operations (about 0.3-1 ms for 105 candidates,
 10 prediction steps and 40 people).
 
-A candidate is **admissible** when along its rollout the robot keeps a gap of at least the
-social margin to every predicted person (gap = centre distance - robot radius - person radius)
-and a gap of at least 0 to every wall. A person already closer than the margin only has to not
-come closer than now (the margin shrinks to the current gap), so a robot that got close is not
-trapped by its own margin; the hard gap of 0 is never relaxed. When no candidate is admissible
-the planner reports ``admissible=False`` (a freeze, SPEC §7) and takes the candidate whose
-smallest gap is largest: the simulated people do not stop for a halted robot, so halting in
-place would let them walk into it.
+**Admissible** (Fox et al. 1997, Sec. 4.1; the definition of a freeze, SPEC §7, shared by every
+planner of the simulation through :func:`calc_admissible`): a candidate is admissible when the
+robot, after driving it for one control period, can still brake to rest at ``max_accel``
+before its disc touches a person's body (at the person's *current* position) or a wall::
+
+    v dt + v^2 / (2 a_max) <= dist(v, w)
+
+with ``dist(v, w)`` the arc length before the first contact. People are moving, so a velocity
+that the classic rule admits can still meet someone later; that is what the *predicted*
+check is for, and it is a preference, not admissibility: a candidate is **conflict-free** when
+along its ``predict_time`` rollout it keeps the social margin to every constant-velocity
+predicted person (the margin shrinks to the current gap for someone already closer). DWA takes
+the cheapest conflict-free admissible candidate; when none is conflict-free (a person walking
+at the robot, whom a non-reacting crowd never stops) it takes the admissible candidate with the
+smallest predicted margin violation (mode ``evade``). Only when no candidate is admissible does
+the planner report ``admissible=False`` (a freeze) and take the candidate whose smallest gap is
+largest. Calling every predicted conflict "inadmissible" instead made DWA "freeze" whenever
+anyone walked towards it or overtook it, which is not what the paper's freezing rate counts
+(the robot halting).
+
+Cost of a candidate: ``to_goal_cost_gain`` x heading error at the rollout's end (towards the
+goal, or a world direction given by a deviation method) + ``progress_cost_gain`` x
+``1 - progress / (max_v T)`` (progress = reduction of the distance to the goal, or the advance
+along the direction, over the rollout; without it a DWA whose goal term is a heading only
+stops in front of any obstacle straight ahead: standing still keeps the heading error 0) +
+``speed_cost_gain`` x ``(max_v - v) / max_v`` + ``obstacle_cost_gain / (gap + 0.1 m)`` for the
+smallest predicted gap.
 """
 
 from __future__ import annotations
@@ -30,7 +49,8 @@ from .base import Command, Observation, PlannerContext, RobotLimits
 
 __all__ = ["DWAConfig", "DWAPlanner", "calc_dynamic_window", "sample_window",
            "predict_trajectories", "predict_people", "calc_people_gaps", "calc_wall_gaps",
-           "calc_to_goal_cost", "dwa_control"]
+           "calc_to_goal_cost", "calc_progress", "calc_free_distance", "calc_admissible",
+           "window_admissible", "dwa_control"]
 
 
 @dataclass(frozen=True)
@@ -47,20 +67,23 @@ class DWAConfig:
         Samples of ``v`` and ``w`` across the dynamic window (>= 2 each).
     to_goal_cost_gain : float
         Weight of the heading error at the rollout's end (per rad).
+    progress_cost_gain : float
+        Weight of ``1 - progress / (max_v predict_time)`` (module docstring).
     speed_cost_gain : float
         Weight of ``(max_v - v) / max_v``.
     obstacle_cost_gain : float
         Weight of ``1 / (gap + 0.1 m)`` for the smallest gap along the rollout.
     social_margin : float
-        Gap (m) the robot keeps to people beyond contact (0 = bodies may touch).
+        Gap (m) the robot prefers to keep to people beyond contact (0 = bodies may touch).
     """
 
     predict_time: float = 2.0
     sim_dt: float = 0.2
     n_v: int = 7
     n_w: int = 15
-    to_goal_cost_gain: float = 1.0
-    speed_cost_gain: float = 0.6
+    to_goal_cost_gain: float = 0.2
+    progress_cost_gain: float = 2.0
+    speed_cost_gain: float = 0.3
     obstacle_cost_gain: float = 0.08
     social_margin: float = 0.25
 
@@ -71,8 +94,8 @@ class DWAConfig:
         for name in ("n_v", "n_w"):
             if int(getattr(self, name)) < 2:
                 raise ValueError(f"dwa.{name}: must be an integer >= 2")
-        for name in ("to_goal_cost_gain", "speed_cost_gain", "obstacle_cost_gain",
-                     "social_margin"):
+        for name in ("to_goal_cost_gain", "progress_cost_gain", "speed_cost_gain",
+                     "obstacle_cost_gain", "social_margin"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"dwa.{name}: must be >= 0")
 
@@ -184,6 +207,72 @@ def calc_to_goal_cost(X: np.ndarray, Y: np.ndarray, TH: np.ndarray, goal: np.nda
     return np.abs(wrap_angle(th_end - ang))
 
 
+def calc_progress(X: np.ndarray, Y: np.ndarray, x0: np.ndarray, goal: np.ndarray | None,
+                  direction: float | None = None) -> np.ndarray:
+    """Progress (m) of each rollout, shape ``(S,)``: the reduction of the distance to
+    ``goal`` from ``x0`` to the rollout's end, or the advance along the world ``direction``
+    (rad) when given."""
+    if direction is not None:
+        return (X[:, -1] - x0[0]) * math.cos(direction) + (Y[:, -1] - x0[1]) * math.sin(direction)
+    d0 = float(np.hypot(*(np.asarray(goal, float) - x0)))
+    return d0 - np.hypot(goal[0] - X[:, -1], goal[1] - Y[:, -1])
+
+
+def calc_free_distance(V: np.ndarray, times: np.ndarray, contact_gaps: np.ndarray
+                       ) -> np.ndarray:
+    """Arc length (m) each rollout drives before its first contact, shape ``(S,)``.
+
+    ``contact_gaps`` (shape ``(S, K)``) is the smallest gap to any static obstacle (bodies at
+    their current positions, walls) at each rollout time ``times[k]``; the distance is taken
+    at the last sample before the first negative gap (conservative), ``inf`` when the rollout
+    never touches anything.
+    """
+    hit = contact_gaps < 0.0
+    first = np.where(hit.any(axis=1), np.argmax(hit, axis=1), -1)
+    t_prev = np.where(first > 0, times[np.maximum(first - 1, 0)], 0.0)
+    return np.where(first < 0, np.inf, np.abs(V) * t_prev)
+
+
+def calc_admissible(V: np.ndarray, free_distance: np.ndarray, limits: RobotLimits,
+                    dt: float) -> np.ndarray:
+    """Fox et al.'s admissible velocities: ``v dt + v^2 / (2 a_max) <= dist(v, w)``.
+
+    The robot drives the command for one control period ``dt`` and then brakes at the
+    profile's ``max_accel``; it must come to rest before the first contact
+    (:func:`calc_free_distance`). Shape ``(S,)`` bool.
+    """
+    V = np.abs(np.asarray(V, float))
+    return V * dt + V * V / (2.0 * limits.max_accel) <= free_distance + 1e-12
+
+
+def window_admissible(obs: Observation, limits: RobotLimits, config: DWAConfig | None = None,
+                      person_radius: float = 0.3) -> bool:
+    """True when some command of the dynamic window is admissible (:func:`calc_admissible`).
+
+    The freeze test of SPEC §7 that every planner of the simulation shares: planners that do
+    not sample the window themselves (the MPC) report it through this function.
+    """
+    config = DWAConfig() if config is None else config
+    r = obs.robot
+    V, W = sample_window(calc_dynamic_window(obs.v, obs.w, limits, obs.dt), config.n_v,
+                         config.n_w)
+    X, Y, _ = predict_trajectories(r.position[0], r.position[1], r.heading, V, W, config.times)
+    return bool(calc_admissible(V, calc_free_distance(V, config.times, _static_gaps(
+        X, Y, obs, limits, person_radius)), limits, obs.dt).any())
+
+
+def _static_gaps(X: np.ndarray, Y: np.ndarray, obs: Observation, limits: RobotLimits,
+                 person_radius: float) -> np.ndarray:
+    """Smallest gap (m) to bodies at their current positions and to walls, ``(S, K)``."""
+    g = np.full(X.shape, np.inf)
+    if obs.people:
+        P = np.array([p.position for p in obs.people])
+        g = calc_people_gaps(X, Y, P[None], limits.radius + person_radius).min(axis=2)
+    if obs.walls.size:
+        g = np.minimum(g, calc_wall_gaps(X, Y, obs.walls, limits.radius))
+    return g
+
+
 def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
                 person_radius: float = 0.3, direction: float | None = None,
                 relaxed_ids: frozenset[int] = frozenset(), speed_cap: float | None = None
@@ -222,7 +311,9 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
     V, W = sample_window(window, config.n_v, config.n_w)
     times = config.times
     X, Y, TH = predict_trajectories(r.position[0], r.position[1], r.heading, V, W, times)
-    ok = np.ones(V.shape, bool)
+    ok = calc_admissible(V, calc_free_distance(V, times, _static_gaps(
+        X, Y, obs, limits, person_radius)), limits, obs.dt)
+    violation = np.zeros(V.shape)               # predicted social-margin violation (m)
     clearance = np.full(V.shape, np.inf)
     if obs.people:
         P = np.array([p.position for p in obs.people])
@@ -235,31 +326,39 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
         margin[relaxed] = 0.0
         margin = np.minimum(margin, np.maximum(now, 0.0))
         min_gap = gaps.min(axis=1)                                             # (S, N)
-        ok &= np.all(min_gap >= margin[None, :], axis=1)
-        if not relaxed.all():           # relaxed people: contact check only, no cost
+        violation = np.maximum(margin[None, :] - min_gap, 0.0).max(axis=1)
+        if not relaxed.all():           # relaxed people: contact only, no clearance cost
             clearance = np.minimum(clearance, min_gap[:, ~relaxed].min(axis=1))
     if obs.walls.size:
-        wall_gap = calc_wall_gaps(X, Y, obs.walls, limits.radius).min(axis=1)
-        ok &= wall_gap >= 0.0
-        clearance = np.minimum(clearance, wall_gap)
-    info = {"admissible": int(ok.sum()), "candidates": int(ok.size)}
+        clearance = np.minimum(clearance, calc_wall_gaps(X, Y, obs.walls,
+                                                         limits.radius).min(axis=1))
+    safe = ok & (violation <= 0.0)
+    info = {"admissible": int(ok.sum()), "conflict_free": int(safe.sum()),
+            "candidates": int(ok.size)}
     if not ok.any():
         # Nothing admissible (a freeze): people here do not stop for a halted robot, so take
         # the candidate whose worst gap is largest (an evasive move), and report the freeze.
         best = int(np.argmax(np.where(np.isfinite(clearance), clearance, 1e9) - 1e-3 * V))
         return Command(float(V[best]), float(W[best]), admissible=False, mode="frozen"), info
     goal_cost = calc_to_goal_cost(X, Y, TH, r.goal, direction)
+    progress = calc_progress(X, Y, r.position, r.goal, direction)
+    progress_cost = 1.0 - progress / (limits.max_v * float(times[-1]))
     speed_cost = (limits.max_v - V) / limits.max_v
     obstacle_cost = 1.0 / (np.maximum(clearance, 0.0) + 0.1)
-    cost = (config.to_goal_cost_gain * goal_cost + config.speed_cost_gain * speed_cost
-            + config.obstacle_cost_gain * obstacle_cost)
+    cost = (config.to_goal_cost_gain * goal_cost + config.progress_cost_gain * progress_cost
+            + config.speed_cost_gain * speed_cost + config.obstacle_cost_gain * obstacle_cost)
     # Near the goal, slow down so the robot stops on it rather than orbiting (2 s of travel).
     dist = float(np.hypot(*(r.goal - r.position)))
     if dist < limits.max_v * 2.0:
         cost += config.speed_cost_gain * np.abs(V - dist / 2.0) / limits.max_v * 2.0
-    cost = np.where(ok, cost, np.inf)
+    mode = ""
+    if safe.any():
+        cost = np.where(safe, cost, np.inf)
+    else:                               # every admissible candidate meets someone: evade
+        mode = "evade"
+        cost = np.where(ok, cost + 1e3 * violation, np.inf)
     best = int(np.argmin(cost))
-    return Command(float(V[best]), float(W[best])), info
+    return Command(float(V[best]), float(W[best]), mode=mode), info
 
 
 class DWAPlanner:
@@ -277,4 +376,4 @@ class DWAPlanner:
 
     def step(self, observation: Observation) -> Command:
         cmd, _ = dwa_control(observation, self.limits, self.config, self.person_radius)
-        return Command(cmd.v, cmd.w, cmd.admissible, "free" if cmd.admissible else "frozen")
+        return Command(cmd.v, cmd.w, cmd.admissible, cmd.mode or "free")

@@ -7,9 +7,12 @@ the group PFZs (moving with their groups' mean velocities, eq. 13) and, because 
 zones rather than people and a PFZ is where a group will be after ``t_h``, one zone per person
 within ``near`` metres at their current position (inflated by robot + person radius, i.e.
 contact), moving with that person's velocity. In ``fallback`` mode the MPC may enter the
-chosen group's zone (its own rule). A braking fallback of the controller (solver failure)
-counts as "no admissible command" (a freeze, SPEC §7). The controller's time budget is set to
-1 s so that results do not depend on the machine's speed (determinism of the sweep).
+chosen group's zone (its own rule). ``admissible`` is the freeze test every planner of the
+simulation shares (:func:`comet_opt.planners.dwa.window_admissible`: some command of the
+dynamic window still lets the robot brake to rest before touching a body or a wall); a
+braking fallback of the controller is reported as mode ``brake`` and counts as a freeze only
+through SPEC §7's second criterion (stopped for 1 s or more). The controller's time budget is
+set to 1 s so that results do not depend on the machine's speed (determinism of the sweep).
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from comet_opt.params import CometParams
 
 from .base import Command, Observation, PlannerContext, RobotLimits
 from .deviation import comet_scene_problem, intended_robot, scene_groups
+from .dwa import window_admissible
 
 __all__ = ["MPCCometPlanner"]
 
@@ -94,6 +98,7 @@ class MPCCometPlanner:
         cmd = self.controller.step(MPCObservation(
             state, obs.robot.goal, res, zones,
             np.asarray(vel, float).reshape(-1, 2) if zones else None))
-        mode = "frozen" if cmd.fallback else res.mode
+        admissible = window_admissible(obs, self.limits)     # the shared freeze test
+        mode = "frozen" if not admissible else ("brake" if cmd.fallback else res.mode)
         phi = 0.0 if res.phi is None or res.mode == "free" else float(res.phi)
-        return Command(float(cmd.v), float(cmd.omega), not cmd.fallback, mode, phi)
+        return Command(float(cmd.v), float(cmd.omega), admissible, mode, phi)

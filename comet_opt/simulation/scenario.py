@@ -312,14 +312,15 @@ def _formation(size: int, spacing: float, direction: np.ndarray) -> np.ndarray:
 
 def _linear_groups(sizes: list[int], rng: np.random.Generator, params: CometParams,
                    place, heading_of, static_fraction: float, x_range, y_range,
-                   reflect_y: bool, speed_range: tuple[float, float] = (0.6, 1.3)
-                   ) -> LinearCrowd:
+                   reflect_y: bool, speed_range: tuple[float, float] = (0.6, 1.3),
+                   speed_of=None) -> LinearCrowd:
     group, offset, centre, velocity, cohesion, level = [], [], [], [], [], []
     placed: list[np.ndarray] = []
     for g, size in enumerate(sizes):
         static = rng.random() < static_fraction
         ang = heading_of(rng)
-        speed = 0.0 if static else float(rng.uniform(*speed_range))
+        rng_range = speed_range if speed_of is None else speed_of(ang)
+        speed = 0.0 if static else float(rng.uniform(*rng_range))
         d = np.array([math.cos(ang), math.sin(ang)])
         if size >= 2:
             lev = LEVELS[int(rng.integers(0, 3))]
@@ -349,7 +350,8 @@ def _linear_groups(sizes: list[int], rng: np.random.Generator, params: CometPara
 
 def corridor(peds: int, seed: int, params: CometParams | None = None, length: float = 20.0,
              width: float = 8.0, time_limit: float = 60.0,
-             speed_range: tuple[float, float] = (0.6, 1.3)) -> Scenario:
+             speed_range: tuple[float, float] = (0.6, 1.3),
+             with_speed_range: tuple[float, float] | None = (0.3, 0.7)) -> Scenario:
     """The paper's second experiment (Table III): a corridor with ``peds`` pedestrians.
 
     The robot crosses from ``(1, 0)`` to ``(length - 1, 0)`` along a corridor of ``width``
@@ -357,8 +359,13 @@ def corridor(peds: int, seed: int, params: CometParams | None = None, length: fl
     random positions, a pre-assigned cohesion level (uniform over low/medium/high, ``C_tot``
     drawn inside the level's range of ``params``) and a velocity: 45 % walk towards the robot,
     35 % with it, 10 % cross diagonally (30-60 deg), 10 % stand; speeds uniform in
-    ``speed_range`` (default 0.6-1.3 m/s). Centres
-    wrap around over ``x in [-3, length + 3]``; nobody starts within 2.5 m of the robot.
+    ``speed_range`` (default 0.6-1.3 m/s), except that the groups walking with the robot draw
+    theirs from ``with_speed_range`` (default 0.3-0.7 m/s, at most the TurtleBot 2's top
+    speed; None: ``speed_range`` too) **[choice]**: a non-reacting walker who is faster than
+    the robot overtakes it by walking through it whatever the planner does, which measures the
+    crowd model rather than the planner (in the first version, with 0.6-1.3 m/s for everyone,
+    most first contacts came from behind). Centres wrap around over
+    ``x in [-3, length + 3]``; nobody starts within 2.5 m of the robot.
     """
     params = CometParams() if params is None else params
     if peds < 0:
@@ -385,9 +392,13 @@ def corridor(peds: int, seed: int, params: CometParams | None = None, length: fl
             if abs(x - 1.0) > 2.5 + float(np.max(np.abs(off[:, 0]))):
                 return np.array([x, float(r.uniform(-lim, lim))])
 
+    def speed_of(ang: float) -> tuple[float, float]:
+        with_robot = with_speed_range is not None and math.cos(ang) > math.cos(math.radians(25))
+        return with_speed_range if with_robot else speed_range
+
     sizes = _group_sizes(peds, rng)
     crowd = _linear_groups(sizes, rng, params, place, heading_of, 0.10, x_range,
-                           (-half, half), True, speed_range) \
+                           (-half, half), True, speed_range, speed_of) \
         if peds else _empty_linear(x_range, half)
     walls = np.array([[[x_range[0], -half], [x_range[1], -half]],
                       [[x_range[0], half], [x_range[1], half]]])
