@@ -377,7 +377,8 @@ class RealSenseSource:
     Recording (``.db3``, rosbag2, as written by pyrealsense2 >= 2.56 and by
     :func:`write_realsense_recording`; older SDKs wrote ROS1 ``.bag``): played back through the
     SDK's playback device in non-real-time mode, so no frame is dropped however slow the
-    consumer (the playback is paused while more than ``buffer`` frames wait). Each colour frame
+    consumer (the playback is paused while more than ``buffer`` frames wait; a playback that
+    delivers nothing for ``stall_timeout`` s raises :class:`RealSenseError`). Each colour frame
     is paired with the depth frame nearest in time (within ``max_skew`` s, default half a frame
     period). If the depth stream is not already registered to colour (other intrinsics or a
     non-identity extrinsic), it is aligned to colour with ``rs.align``; registered depth is
@@ -391,7 +392,7 @@ class RealSenseSource:
 
     def __init__(self, recording: str | Path | None = None, width: int = 640, height: int = 480,
                  fps: int = 15, n_frames: int | None = None, max_skew: float | None = None,
-                 buffer: int = 8) -> None:
+                 buffer: int = 8, stall_timeout: float = 10.0) -> None:
         self.rs = _import_realsense()
         if recording is not None:
             recording = Path(recording)
@@ -404,7 +405,10 @@ class RealSenseSource:
         if buffer < 1:
             raise ValueError(f"realsense.buffer: must be >= 1, got {buffer}")
         self.recording, self.size, self.fps = recording, (width, height), fps
+        if not stall_timeout > 0:
+            raise ValueError(f"realsense.stall_timeout: must be > 0, got {stall_timeout}")
         self.n_frames, self.max_skew, self.buffer = n_frames, max_skew, int(buffer)
+        self.stall_timeout = float(stall_timeout)
 
     def __iter__(self) -> Iterator[RGBDFrame]:
         frames = self._live() if self.recording is None else self._playback()
@@ -448,6 +452,7 @@ class RealSenseSource:
     def _playback(self) -> Iterator[RGBDFrame]:
         import collections
         import threading
+        import time
 
         rs = self.rs
         try:
@@ -500,6 +505,7 @@ class RealSenseSource:
                 sensor.start(on_frame)
                 started.append(sensor)
             ended = False
+            last = time.monotonic()
             while True:
                 with lock:
                     frame = arrived.popleft() if arrived else None
@@ -510,6 +516,10 @@ class RealSenseSource:
                     if paused:
                         playback.resume()
                         paused = False
+                    if time.monotonic() - last > self.stall_timeout:
+                        raise RealSenseError(
+                            f"realsense recording {self.recording}: no frame for "
+                            f"{self.stall_timeout} s while playing")
                     event.wait(0.05)
                     event.clear()
                     if playback.current_status() == rs.playback_status.stopped:
@@ -525,6 +535,7 @@ class RealSenseSource:
                 elif waiting < self.buffer // 2 and paused:
                     playback.resume()
                     paused = False
+                last = time.monotonic()
                 kind = "depth" if frame.profile.stream_type() == rs.stream.depth else "color"
                 for c, d in pairing.step(kind, frame.get_timestamp() * 1e-3, frame):
                     yield to_frame(c, d, K)
