@@ -2,14 +2,23 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,torch,ros,yaml
+EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml
 STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml ros_bridge/setup.py 2>/dev/null | cksum | cut -d' ' -f1)
 
-.PHONY: run test lint venv bench clean
+.PHONY: run test lint venv bench clean sysdeps
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip setuptools wheel
+
+# System library the RealSense driver (pyrealsense2) needs; installed with apt-get where we are
+# root (CI, fresh machines), otherwise the RealSense tests say why they skip.
+sysdeps:
+	@if ! ldconfig -p 2>/dev/null | grep libusb-1.0.so.0 >/dev/null; then \
+	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0; \
+	  else echo "libusb-1.0-0 missing (apt-get install libusb-1.0-0): RealSense tests will skip"; fi; \
+	fi
 
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install -q -e ".[$(EXTRAS)]"
@@ -18,16 +27,16 @@ $(STAMP): $(BIN)/python pyproject.toml
 	rm -f $(VENV)/.installed-*
 	touch $(STAMP)
 
-venv: $(STAMP)
+venv: sysdeps $(STAMP)
 
-run: $(STAMP)
+run: sysdeps $(STAMP)
 	$(BIN)/comet-opt example --out out/example
 	$(BIN)/comet-opt simulate --preset quick --out out/simulate
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
-test: $(STAMP)
+test: sysdeps $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n 2 tests
 

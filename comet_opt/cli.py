@@ -10,6 +10,7 @@ import sys
 
 from . import commands
 from .commands import UsageError
+from .solvers.problem import CometOptError
 
 __all__ = ["main", "build_parser", "UsageError"]
 
@@ -47,6 +48,9 @@ def main(argv: list[str] | None = None) -> int:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         print(f"comet-opt {args.command}: error: {msg}", file=sys.stderr)
         return 2
+    except (CometOptError, RuntimeError) as exc:   # a device or solver failed at run time
+        print(f"comet-opt {args.command}: failed: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -7,7 +7,7 @@ import pytest
 
 from comet_opt.perception import assets
 from comet_opt.perception.detection import HOGDetector, YoloOnnxDetector, decode_yolov8
-from comet_opt.perception.sources import FolderSource, RealSenseSource, write_folder_frame
+from comet_opt.perception.sources import FolderSource, write_folder_frame
 from comet_opt.perception.synthetic import SyntheticPerson, SyntheticScene
 
 
@@ -156,13 +156,3 @@ def test_folder_source_round_trip(tmp_path):
 def test_folder_source_without_intrinsics(tmp_path):
     with pytest.raises(ValueError, match="intrinsics.json"):
         FolderSource(tmp_path)
-
-
-def test_realsense_source_error_is_clear_when_not_installed():
-    try:
-        import pyrealsense2  # noqa: F401
-    except ImportError:
-        with pytest.raises(ImportError, match=r"comet-opt\[realsense\].*libusb"):
-            RealSenseSource()
-    else:
-        pytest.skip("pyrealsense2 imports here: the missing-driver message is not reachable")

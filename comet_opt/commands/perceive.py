@@ -12,8 +12,8 @@ HELP = "detect, track and group people in an RGB-D source; write per-frame JSON 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("source", help="RGB-D folder, rosbag2, RealSense .bag, 'realsense' "
-                                       "or 'synthetic[:N]'")
+    parser.add_argument("source", help="RGB-D folder, rosbag2, RealSense .db3 recording "
+                                       "(older SDKs: .bag), 'realsense' or 'synthetic[:N]'")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--detector", default="auto",
                         help="hog, yolo:MODEL.onnx, oracle (synthetic only) or auto "
