@@ -14,6 +14,7 @@ robot with :func:`load_profile_yaml`::
     cmd_topic: /cmd_vel
     cmd_type: TwistStamped   # or Twist
     source: "measured on our robot, 2026-01"
+    max_reverse: 0.1    # m/s, optional (default 0: never reverse)
 """
 
 from __future__ import annotations
@@ -53,6 +54,10 @@ class RobotProfile:
         ``geometry_msgs`` message type on ``cmd_topic``.
     source : str
         Where the numbers come from.
+    max_reverse : float
+        Largest reverse speed (m/s), ``0 <= max_reverse <= max_v``; default 0 (the robot never
+        drives backwards). The MPC lets the robot back away from a zone or a person walking into
+        it at up to this speed (``MPCSettings.v_min = None``).
     """
 
     name: str
@@ -64,6 +69,7 @@ class RobotProfile:
     cmd_topic: str = "/cmd_vel"
     cmd_type: str = "TwistStamped"
     source: str = ""
+    max_reverse: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -74,6 +80,12 @@ class RobotProfile:
                     not math.isfinite(val) or val <= 0:
                 raise ValueError(f"profile.{f}: must be a finite number > 0, got {val!r}")
             object.__setattr__(self, f, float(val))
+        rev = self.max_reverse
+        if isinstance(rev, bool) or not isinstance(rev, (int, float)) or \
+                not math.isfinite(rev) or not 0.0 <= rev <= self.max_v:
+            raise ValueError(f"profile.max_reverse: must be a finite number in [0, max_v], "
+                             f"got {rev!r}")
+        object.__setattr__(self, "max_reverse", float(rev))
         if not isinstance(self.cmd_topic, str) or not self.cmd_topic:
             raise ValueError("profile.cmd_topic: must be a non-empty string")
         if self.cmd_type not in CMD_TYPES:
@@ -106,6 +118,11 @@ class RobotProfile:
 # turtlebot3_navigation2 (max_accel [2.5, 0, 3.2]), are planner ceilings, not motor data; we take
 # 1.0 m/s^2 (40 % of it) and 2.0 rad/s^2 (62 %), well inside them and above the Kobuki's
 # measured 0.3 m/s^2, so that braking from top speed takes under 0.5 s (inside the 2 s horizon).
+# Reverse speed: every built-in robot is a differential drive that can drive backwards, but none
+# has rear-facing sensing, so backing away is allowed only slowly: 0.1 m/s [choice].
+_REVERSE = 0.1
+_REVERSE_CHOICE = ("; reverse 0.1 m/s chosen (differential drive, no rear sensing: backing away "
+                   "slowly only)")
 _ACCEL_CHOICE = ("acceleration not published: 1.0 m/s^2 and 2.0 rad/s^2 chosen conservatively "
                  "below Nav2's default velocity_smoother limits [2.5 m/s^2, 3.2 rad/s^2] "
                  "(read, turtlebot*_navigation configs)")
@@ -116,28 +133,30 @@ PROFILES: Mapping[str, RobotProfile] = MappingProxyType({p.name: p for p in (
         cmd_topic="/cmd_vel", cmd_type="TwistStamped",
         source="NOTES.md (TurtleBot 4 on Jazzy: /cmd_vel TwistStamped, 0.46 m/s outside safe "
                "mode, 1.9 rad/s); radius: Create 3 base diameter 343 mm (read); "
-               + _ACCEL_CHOICE),
+               + _ACCEL_CHOICE + _REVERSE_CHOICE, max_reverse=_REVERSE),
     RobotProfile(
         "turtlebot4_safe", max_v=0.31, max_omega=1.9, max_accel=1.0, max_alpha=2.0,
         radius=0.1715, cmd_topic="/cmd_vel", cmd_type="TwistStamped",
         source="NOTES.md (TurtleBot 4 safe mode 0.31 m/s, 1.9 rad/s, /cmd_vel TwistStamped); "
-               + _ACCEL_CHOICE),
+               + _ACCEL_CHOICE + _REVERSE_CHOICE, max_reverse=_REVERSE),
     RobotProfile(
         "turtlebot3_burger", max_v=0.22, max_omega=2.84, max_accel=1.0, max_alpha=2.0,
         radius=0.105, cmd_topic="/cmd_vel", cmd_type="TwistStamped",
         source="NOTES.md (TurtleBot 3 burger: cmd_vel TwistStamped, 0.22 m/s, 2.84 rad/s); "
-               "radius: circle around the 138 x 178 mm footprint (read); " + _ACCEL_CHOICE),
+               "radius: circle around the 138 x 178 mm footprint (read); " + _ACCEL_CHOICE
+               + _REVERSE_CHOICE, max_reverse=_REVERSE),
     RobotProfile(
         "turtlebot3_waffle", max_v=0.26, max_omega=1.82, max_accel=1.0, max_alpha=2.0,
         radius=0.22, cmd_topic="/cmd_vel", cmd_type="TwistStamped",
         source="NOTES.md (TurtleBot 3 waffle: cmd_vel TwistStamped, 0.26 m/s, 1.82 rad/s); "
-               "radius: circle around the 281 x 306 mm footprint (read); " + _ACCEL_CHOICE),
+               "radius: circle around the 281 x 306 mm footprint (read); " + _ACCEL_CHOICE
+               + _REVERSE_CHOICE, max_reverse=_REVERSE),
     RobotProfile(
         "turtlebot2", max_v=0.7, max_omega=3.14, max_accel=0.3, max_alpha=3.5, radius=0.177,
         cmd_topic="commands/velocity", cmd_type="Twist",
         source="NOTES.md (TurtleBot 2 / Kobuki: commands/velocity as plain Twist, 0.7 m/s, "
                "3.14 rad/s, accel ~0.3 m/s^2 and 3.5 rad/s^2, 0.6 s command timeout); "
-               "radius: Kobuki diameter 354 mm (read)"),
+               "radius: Kobuki diameter 354 mm (read)" + _REVERSE_CHOICE, max_reverse=_REVERSE),
 )})
 
 

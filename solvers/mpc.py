@@ -36,6 +36,25 @@ Every stage ``k`` is constrained against the zones predicted for time ``k dt``
 the robot may enter and is left out; all other zones are forbidden. At most ``max_zones``
 forbidden zones, the nearest to the robot now, are constrained.
 
+People (:meth:`MPCController._people_parameters`)
+-------------------------------------------------
+Besides the zones, every person of ``MPCObservation.people`` (the nearest ``max_people``) is
+an obstacle at every stage, in every mode, including the people inside the fallback zone: the
+robot keeps ``|p_k - q_ik| >= robot radius + person radius + person_margin`` from the person's
+position ``q_ik = q_i + v_i k dt`` (constant velocity, the person's own), as a tangent
+half-space of that disc facing the warm start (QP/RTI) or exactly (NLP backends; see
+:mod:`comet_opt.solvers.mpc_ocp`).
+
+Soft constraints
+----------------
+Zone and person rows are relaxed with L1-penalised slacks (exact penalty,
+:mod:`comet_opt.solvers.mpc_ocp`), so the problem stays feasible when a zone or a person walks
+into the robot: the robot then does the best it can (it may back away at up to the profile's
+``max_reverse``) and the command reports ``zone_slack``/``person_slack`` (m, the largest over
+the plan); a slack above ``slack_tolerance`` sets ``status = "relaxed"`` and
+``constraints_met = False`` ("the constraint could not be met"), with the first such stage in
+``extras["slack_stage"]``. Braking stays the fallback for solver failures and overruns.
+
 Safety of every command
 -----------------------
 On solver failure (any status but ``optimal``/``feasible``/``solved``) or a solve slower than
@@ -62,7 +81,9 @@ from comet_opt.models.unicycle import Unicycle
 
 from .mpc_nlp import NLP_BACKENDS, NLPBackend
 from .mpc_ocp import (
+    _FAR,
     NREF,
+    NS,
     NU,
     NX,
     OCP,
@@ -117,10 +138,21 @@ def available_backends() -> list[str]:
     return out
 
 
+def person_form(name: str, settings: MPCSettings) -> str:
+    """The person constraint form backend ``name`` uses (``auto`` resolved)."""
+    name = ALIASES.get(name, name)
+    if settings.person_constraint != "auto":
+        return settings.person_constraint
+    return "exact" if name in NLP_BACKENDS else "halfspace"
+
+
 def make_backend(name: str, profile: RobotProfile, settings: MPCSettings):
     """Compile backend ``name`` for ``profile`` and ``settings`` (seconds for NLP backends)."""
     name = ALIASES.get(name, name)
-    ocp = OCP(profile, settings)
+    if name not in BACKENDS:
+        raise ValueError(f"backend: unknown {name!r}; available: "
+                         f"{', '.join(available_backends())}")
+    ocp = OCP(profile, settings, person_form(name, settings))
     if name in NLP_BACKENDS:
         return NLPBackend(ocp, name)
     if name in RTI_BACKENDS:
@@ -159,6 +191,14 @@ class MPCObservation:
         zones, moved with ``zone_velocities`` (static without).
     zone_velocities : array_like (M, 2) or None
         Velocity of every current zone (m/s), e.g. its group's mean velocity (CoMet).
+    people : sequence of Person, or array_like (P, 2)
+        Every person near the robot (objects with ``position`` and ``velocity``, e.g.
+        :class:`comet_opt.types.Person`, or positions); each one is an obstacle (module
+        docstring). Stored as positions, shape (P, 2).
+    people_velocities : array_like (P, 2) or None
+        Velocities (m/s); default: from the Person objects, zeros for bare positions.
+    people_radii : float or array_like (P,) or None
+        Body radii (m); ``None``: ``MPCSettings.person_radius``.
     """
 
     state: np.ndarray
@@ -166,12 +206,50 @@ class MPCObservation:
     deviation: DeviationResult | None = None
     zones: ZoneForecast | Sequence = ()
     zone_velocities: np.ndarray | None = None
+    people: Sequence | np.ndarray = ()
+    people_velocities: np.ndarray | None = None
+    people_radii: np.ndarray | float | None = None
 
     def __post_init__(self) -> None:
         self.state = _vec(self.state, 5, "state")
         self.goal = _vec(self.goal, 2, "goal")
         if self.deviation is not None and not isinstance(self.deviation, DeviationResult):
             raise ValueError("deviation: expected a DeviationResult or None")
+        ppl = self.people
+        vel = self.people_velocities
+        if isinstance(ppl, np.ndarray):
+            pos = ppl
+        else:
+            ppl = list(ppl)
+            if ppl and hasattr(ppl[0], "position"):
+                pos = [p.position for p in ppl]
+                if vel is None:
+                    vel = [p.velocity for p in ppl]
+            else:
+                pos = ppl
+        try:
+            pos = np.asarray(pos, dtype=float).reshape(-1, 2)
+        except (TypeError, ValueError) as exc:
+            raise ValueError("people: expected Person objects or (P, 2) positions") from exc
+        if not np.all(np.isfinite(pos)):
+            raise ValueError("people: positions must be finite")
+        n = pos.shape[0]
+        if vel is None:
+            vel = np.zeros((n, 2))
+        try:
+            vel = np.asarray(vel, dtype=float).reshape(n, 2)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"people_velocities: expected ({n}, 2) values") from exc
+        if not np.all(np.isfinite(vel)):
+            raise ValueError("people_velocities: values must be finite")
+        if self.people_radii is not None:
+            r = np.broadcast_to(np.asarray(self.people_radii, dtype=float), (n,)).copy() \
+                if np.ndim(self.people_radii) == 0 else \
+                np.asarray(self.people_radii, dtype=float).reshape(-1)
+            if r.shape != (n,) or not np.all(np.isfinite(r)) or np.any(r < 0):
+                raise ValueError(f"people_radii: expected {n} finite radii >= 0")
+            self.people_radii = r
+        self.people, self.people_velocities = pos, vel
 
 
 @dataclass
@@ -188,8 +266,10 @@ class Command:
         Planned accelerations ``(a, alpha)``.
     status : str
         Backend status (``optimal``, ``feasible`` (sqpmethod, small step), ``solved`` for RTI,
-        ``iteration_limit``, ``infeasible``, ``time_limit``, ``numerical_error``, ``error``)
-        or ``time_budget`` (solved too late).
+        ``iteration_limit``, ``infeasible``, ``time_limit``, ``numerical_error``, ``error``),
+        ``time_budget`` (solved too late) or ``relaxed`` (solved, but a zone or person
+        constraint could not be met: slack above ``slack_tolerance``; the backend's own status
+        is in ``extras["backend_status"]``).
     solver : str
         Backend name.
     solve_time : float
@@ -202,6 +282,14 @@ class Command:
     mode : str
         The deviation mode acted upon.
     iterations : int or None
+    extras : dict
+        ``zones``/``people``: the constrained zone and person indices; ``backend_status``;
+        ``slack_stage``: first stage with slack above the tolerance (or None).
+    zone_slack, person_slack : float
+        Largest slack (m) of the zone / person constraints over the plan (0 when met).
+    constraints_met : bool
+        Both slacks are within ``slack_tolerance`` (always True for the braking fallback,
+        which is not checked against the constraints).
     """
 
     v: float
@@ -218,6 +306,14 @@ class Command:
     mode: str = "free"
     iterations: int | None = None
     extras: dict = field(default_factory=dict)
+    zone_slack: float = 0.0
+    person_slack: float = 0.0
+    constraints_met: bool = True
+
+    @property
+    def slack(self) -> float:
+        """The larger of ``zone_slack`` and ``person_slack`` (m)."""
+        return max(self.zone_slack, self.person_slack)
 
 
 def enforce_limits(v: float, omega: float, v_now: float, omega_now: float,
@@ -398,8 +494,8 @@ class MPCController:
             raise ValueError("profile: expected a RobotProfile or a profile name")
         self.settings = MPCSettings() if settings is None else settings
         self.backend_name = ALIASES.get(self.settings.backend, self.settings.backend)
-        self.ocp = OCP(self.profile, self.settings)
         self.backend = make_backend(self.backend_name, self.profile, self.settings)
+        self.ocp = self.backend.ocp
         self._roll = BufferedFunction(rollout_function(self.ocp))
         self._model = Unicycle(self.settings.dt, self.settings.integrator)
         # Unused zone slots hold a tiny triangle far behind the robot (dual form only).
@@ -413,6 +509,7 @@ class MPCController:
         """Forget the previous plan and control (next step starts cold)."""
         self._X: np.ndarray | None = None
         self._U: np.ndarray | None = None
+        self._S: np.ndarray | None = None
         self._u_prev = np.zeros(NU)
 
     # -- parts of a step ----------------------------------------------------------------------
@@ -479,10 +576,100 @@ class MPCController:
             verts = np.concatenate([V, np.repeat(V[:, :, :1], nv - E, axis=2)], axis=2)
         return verts.reshape(N, 2 * nv * M).T.copy(), H_guess, chosen
 
+    def _people_parameters(self, obs: MPCObservation, X_guess: np.ndarray, x0: np.ndarray,
+                           REF: np.ndarray):
+        """``PP`` (3 P, N) for the nearest ``max_people`` people, and their indices.
+
+        Person ``i`` at stage ``k`` is at ``q_ik = q_i + v_i k dt``; the disc radius is
+        ``R_i = robot radius + r_i + person_margin``. Exact form: rows ``(q_ik, R_i)``.
+
+        Half-space form: any unit ``n`` gives a half-space ``n . p >= n . q_ik + R_i`` outside
+        the disc. The natural choice, ``n = (g_k - q_ik) / |g_k - q_ik|`` with ``g_k`` the
+        warm-start position, blocks a robot that walks up to a person head-on: its plane is
+        perpendicular to the travel direction ``e_k`` and the tracking cost holds the robot
+        against it (a fixed point where RTI cannot turn from standstill). So when ``n . e_k <
+        0`` (approaching), ``n`` is turned towards the passing side (the side of the travel
+        line through ``q_ik`` that ``g_k`` is on; dead ahead: the robot keeps right) by up to
+        ``0.9 gamma``, ``cos gamma = R_i / |g_k - q_ik|``, never past perpendicular to
+        ``e_k`` [choice]: ``g_k`` stays strictly inside the half-space, and far from the
+        person the plane becomes a lane boundary beside the person instead of a wall in front.
+        ``e_k`` is the reference tangent, or the warm-start heading where the reference stops.
+        """
+        ocp, s = self.ocp, self.settings
+        P, N, dt = ocp.P, s.N, s.dt
+        pos = obs.people
+        if P == 0 or pos.shape[0] == 0:
+            return None, []
+        rad = np.full(pos.shape[0], s.person_radius) if obs.people_radii is None \
+            else obs.people_radii
+        R_all = self.profile.radius + rad + s.person_margin
+        d0 = np.hypot(pos[:, 0] - x0[0], pos[:, 1] - x0[1]) - R_all
+        chosen = np.argsort(d0, kind="stable")[:P]
+        nc = chosen.size
+        R = R_all[chosen]
+        t = dt * np.arange(1, N + 1)
+        Q = pos[chosen][None] + t[:, None, None] * obs.people_velocities[chosen][None]  # N,c,2
+        rows = np.empty((N, P, 3))
+        if ocp.person_form == "exact":
+            rows[:] = (x0[0] + _FAR, x0[1], 0.0)
+            rows[:, :nc, :2] = Q
+            rows[:, :nc, 2] = R
+        else:
+            rows[:] = (0.0, 0.0, -1.0)
+            D = X_guess[1:, None, :2] - Q
+            dist = np.hypot(D[..., 0], D[..., 1])
+            D0 = x0[None, None, :2] - Q
+            d0s = np.hypot(D0[..., 0], D0[..., 1])
+            back = np.array([-math.cos(x0[2]), -math.sin(x0[2])])
+            with np.errstate(invalid="ignore", divide="ignore"):
+                n = np.where((dist > 1e-9)[..., None], D / dist[..., None],
+                             np.where((d0s > 1e-9)[..., None], D0 / d0s[..., None], back))
+                dist = np.where(dist > 1e-9, dist, d0s)
+            e = REF[2:4].T.copy()                                          # (N, 2)
+            weak = np.hypot(e[:, 0], e[:, 1]) < 0.1
+            th = X_guess[1:, 2]
+            e[weak] = np.stack([np.cos(th[weak]), np.sin(th[weak])], axis=1)
+            e /= np.hypot(e[:, 0], e[:, 1])[:, None]
+            ne = np.einsum("kci,ki->kc", n, e)
+            cross = e[:, None, 0] * n[..., 1] - e[:, None, 1] * n[..., 0]  # side of n
+            side = np.where(cross > 0.0, 1.0, -1.0)                        # tie: keep right
+            # angle from n to the lane normal side * perp(e), and the largest allowed turn
+            to_lane = np.arccos(np.clip(side * cross, -1.0, 1.0))
+            gamma = np.arccos(np.clip(R[None] / np.maximum(dist, 1e-9), 0.0, 1.0))
+            beta = -side * np.where(ne < 0.0, np.minimum(to_lane, 0.9 * gamma), 0.0)
+            cb, sb = np.cos(beta), np.sin(beta)
+            n = np.stack([cb * n[..., 0] - sb * n[..., 1], sb * n[..., 0] + cb * n[..., 1]],
+                         axis=-1)
+            rows[:, :nc, :2] = n
+            rows[:, :nc, 2] = np.einsum("kci,kci->kc", n, Q) + R
+        return rows.reshape(N, 3 * P).T.copy(), chosen.tolist()
+
+    def _standstill_kick(self, U_guess: np.ndarray, X_guess: np.ndarray,
+                         REF: np.ndarray) -> np.ndarray:
+        """RTI linearisation point when the warm start stands still but the reference moves.
+
+        At ``v = 0`` over the whole warm start the positions do not depend on the angular
+        accelerations to first order, so one QP cannot plan "turn, then drive" and a robot
+        held by a half-space in front of it never turns away. The RTI backends then
+        linearise around a warm start that ramps the speed to ``kick_speed`` over the first
+        stages (the zone and person half-spaces are still chosen from the standing warm
+        start). Other backends, and moving warm starts, are unchanged.
+        """
+        s = self.settings
+        if not self.backend_name.startswith("rti") or s.kick_speed <= 0.0:
+            return U_guess
+        if np.abs(X_guess[:, 3]).max() > 0.02 or REF[5].max() < 0.05:
+            return U_guess
+        U = U_guess.copy()
+        a = 0.5 * self.profile.max_accel
+        n = max(1, int(math.ceil(s.kick_speed / (a * s.dt))))
+        U[:n, 0] += min(a, s.kick_speed / (n * s.dt))
+        return U
+
     def _braking(self, x0: np.ndarray, state: np.ndarray):
         """Decelerate at ``max_accel`` along the previous plan's curvature (``fallback``)."""
         prof, N, dt = self.profile, self.settings.N, self.settings.dt
-        v_lo = max(self.settings.v_min, -prof.max_v)
+        v_lo = self.ocp.v_bounds[0]
         X = self._X
         traj = np.empty((N + 1, 5))
         traj[0] = np.asarray(state, dtype=float)
@@ -530,21 +717,36 @@ class MPCController:
         REF = reference_path(state, obs.goal, dev, s, prof)
         forecast = self._forecast(obs)
         ZP, H_guess, chosen = self._zone_parameters(forecast, X_guess, allowed, x0)
-        problem = StageProblem(x0, REF, ZP, X_guess, U_guess, H_guess)
+        PP, people = self._people_parameters(obs, X_guess, x0, REF)
+        S_guess = None if self._S is None else np.vstack([self._S[1:], self._S[-1:]])
+        U_lin = self._standstill_kick(U_guess, X_guess, REF)
+        problem = StageProblem(x0, REF, ZP, X_guess, U_lin, H_guess, PP, S_guess)
         self.last_problem = problem
         sol = self.backend.solve(problem)
         over = sol.solve_time > s.budget
+        zs = ps = 0.0
+        slack_stage = None
         if sol.success and not over:
             v_cmd, w_cmd = float(sol.X[1, 3]), float(sol.X[1, 4])
             traj, controls = sol.X[:, :5].copy(), sol.U.copy()
             fallback, status, msg = False, sol.status, sol.message
             self._X, self._U = sol.X, sol.U
+            S = np.zeros((N, NS)) if sol.S is None else np.maximum(np.asarray(sol.S), 0.0)
+            self._S = S
+            zs, ps = float(S[:, 0].max()), float(S[:, 1].max())
+            over_tol = np.nonzero(S.max(axis=1) > s.slack_tolerance)[0]
+            if over_tol.size:
+                slack_stage = int(over_tol[0]) + 1
+                status = "relaxed"
+                msg = (f"constraint could not be met: zone slack {zs:.3f} m, person slack "
+                       f"{ps:.3f} m (first at stage {slack_stage}); {sol.message}")
         else:
             status = "time_budget" if sol.success else sol.status
             msg = (f"solve took {sol.solve_time * 1e3:.1f} ms > budget "
                    f"{s.budget * 1e3:.1f} ms" if sol.success else sol.message)
             v_cmd, w_cmd, traj, controls = self._braking(x0, state)
             fallback = True
+            self._S = None
             if self._X is not None:  # keep following the previous plan on later failures
                 self._X = np.vstack([self._X[1:], self._X[-1:]])
                 self._U = np.vstack([self._U[1:], np.zeros((1, NU))])
@@ -553,6 +755,8 @@ class MPCController:
         self._u_prev = np.array([
             min(max((v_cmd - x0[3]) / dt, -prof.max_accel), prof.max_accel),
             min(max((w_cmd - x0[4]) / dt, -prof.max_alpha), prof.max_alpha)])
+        extras = {"zones": chosen, "people": people, "backend_status": sol.status,
+                  "slack_stage": slack_stage}
         return Command(v_cmd, w_cmd, traj, controls, status, self.backend_name,
                        sol.solve_time, time.perf_counter() - t_start, clipped, fallback, msg,
-                       mode, sol.iterations, {"zones": chosen})
+                       mode, sol.iterations, extras, zs, ps, slack_stage is None)

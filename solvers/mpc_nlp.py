@@ -2,9 +2,10 @@
 
 ``ipopt``, ``fatrop`` (``structure_detection: "auto"``) and ``sqpmethod`` with ``qrqp`` or
 ``osqp`` solve the problem of :mod:`comet_opt.solvers.mpc_ocp` from the warm start. Variables
-are created stage by stage (``X_0, U_0, X_1, U_1, ...``; in the dual form the hyperplanes of
-stage ``k`` are created beside ``U_k`` and those of stage ``N`` beside ``U_{N-1}``, with their
-constraints written on ``F(X_{N-1}, U_{N-1})``) and every constraint touches one stage only,
+are created stage by stage (``X_0, U_0, X_1, U_1, ...``; the slacks and, in the dual form, the
+hyperplanes of stage ``k`` are created beside ``U_k`` and those of stage ``N`` beside
+``U_{N-1}``, with the stage-``N`` zone and person constraints then written on
+``F(X_{N-1}, U_{N-1})``) and every constraint touches one stage only,
 so fatrop detects the structure (NOTES.md: an ``u[k] - u[k-1]`` term would break it; the
 previous control lives in the state instead). Backends never raise on solver failure: the
 status says what happened (``error_on_fail: False``).
@@ -17,7 +18,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from .mpc_ocp import NREF, NU, NX, OCP, BackendSolution, StageProblem
+from .mpc_ocp import NREF, NS, NU, NX, OCP, BackendSolution, StageProblem, inactive_person_rows
 
 __all__ = ["NLPBackend", "NLP_BACKENDS"]
 
@@ -77,20 +78,28 @@ class NLPBackend:
         self._function = self._build(plugin, opts)
 
     def _build(self, plugin: str, opts: dict) -> ca.Function:
-        ocp, s, N, M = self.ocp, self.ocp.settings, self.ocp.N, self.ocp.M
+        ocp, s, N, M, P = self.ocp, self.ocp.settings, self.ocp.N, self.ocp.M, self.ocp.P
         dual = s.formulation == "dual"
+        soft = ocp.soft
+        # Stage-N constraints go on F(X_{N-1}, U_{N-1}) when stage N has its own variables.
+        late = dual or soft
         nv = s.max_vertices
         opti = ca.Opti()
         x0 = opti.parameter(NX)
         REF = opti.parameter(NREF, N)
-        ZP = opti.parameter(ocp.zone_rows, N)
-        X, U, H = [opti.variable(NX)], [], {}
+        ZP = opti.parameter(max(ocp.zone_rows, 1), N)
+        PP = opti.parameter(max(ocp.person_rows, 1), N)
+        X, U, H, S = [opti.variable(NX)], [], {}, {}
         for k in range(N):
             U.append(opti.variable(NU))
             if dual and k >= 1:
                 H[k] = opti.variable(3 * M)
+            if soft and k >= 1:
+                S[k] = opti.variable(NS)
             if dual and k == N - 1:
                 H[N] = opti.variable(3 * M)
+            if soft and k == N - 1:
+                S[N] = opti.variable(NS)
             X.append(opti.variable(NX))
         v_lo, v_hi = ocp.v_bounds
         prof = ocp.profile
@@ -108,16 +117,22 @@ class NLPBackend:
                 if k == N:
                     J += ca.sumsqr(ocp.terminal_terms(X[k], REF[:, k - 1]))
             stages = []
-            if not dual and k >= 1:
-                opti.subject_to(ocp.halfspace_g(X[k][:2], ZP[:, k - 1]) >= 0)
-            if dual and 1 <= k < N:
+            if 1 <= k < N or (k == N and not late):
                 stages.append((k, X[k][:2]))
-            if dual and k == N - 1:
+            if late and k == N - 1:
                 stages.append((N, ocp.step(X[N - 1], U[N - 1])[:2]))
             for kk, p in stages:
-                for j in range(M):
+                sz, sp = (S[kk][0], S[kk][1]) if soft else (0, 0)
+                if soft:
+                    opti.subject_to(S[kk] >= 0)
+                    J += ocp.slack_cost(S[kk])
+                if P > 0:
+                    opti.subject_to(ocp.person_g(p, PP[:, kk - 1]) + sp >= 0)
+                if not dual and M > 0:
+                    opti.subject_to(ocp.halfspace_g(p, ZP[:, kk - 1]) + sz >= 0)
+                for j in range(M if dual else 0):
                     a, b = H[kk][3 * j:3 * j + 2], H[kk][3 * j + 2]
-                    opti.subject_to(ca.dot(a, p) - b >= s.zone_margin)
+                    opti.subject_to(ca.dot(a, p) - b + sz >= s.zone_margin)
                     verts = ca.reshape(ZP[2 * nv * j:2 * nv * (j + 1), kk - 1], 2, nv)
                     opti.subject_to(ca.mtimes(a.T, verts).T - b <= 0)
                     opti.subject_to(ca.sumsqr(a) <= 1)
@@ -128,23 +143,42 @@ class NLPBackend:
         opti.minimize(J)
         opti.solver(plugin, opts)
         Xs, Us = ca.horzcat(*X), ca.horzcat(*U)
-        ins, outs = [x0, REF, ZP, Xs, Us], [Xs, Us]
+        ins, outs = [x0, REF, ZP, PP, Xs, Us], [Xs, Us]
         if dual:
             Hs = ca.horzcat(*[H[k] for k in range(1, N + 1)])
             ins.append(Hs)
             outs.append(Hs)
+        if soft:
+            Ss = ca.horzcat(*[S[k] for k in range(1, N + 1)])
+            ins.append(Ss)
+            outs.append(Ss)
         # Constraint residual of a returned point, for statuses that are not a clean success.
         self._residual = opti.to_function(
             "res_" + self.name.replace("-", "_"), ins,
             [ca.fmax(ca.fmax(opti.g - opti.ubg, opti.lbg - opti.g), 0)])
         return opti.to_function("mpc_" + self.name.replace("-", "_"), ins, outs)
 
+    def _args(self, problem: StageProblem) -> list:
+        ocp = self.ocp
+        ZP = problem.ZP if ocp.zone_rows else np.zeros((1, ocp.N))
+        if ocp.P == 0:
+            PP = np.zeros((1, ocp.N))
+        elif problem.PP is None:
+            PP = inactive_person_rows(ocp, problem.x0)
+        else:
+            PP = problem.PP
+        args = [problem.x0, problem.REF, ZP, PP, np.asarray(problem.X_guess).T,
+                np.asarray(problem.U_guess).T]
+        if ocp.settings.formulation == "dual":
+            args.append(np.asarray(problem.H_guess).T)
+        if ocp.soft:
+            S0 = np.zeros((ocp.N, NS)) if problem.S_guess is None else problem.S_guess
+            args.append(np.asarray(S0, dtype=float).T)
+        return args
+
     def solve(self, problem: StageProblem) -> BackendSolution:
         """Solve one :class:`StageProblem`; never raises on solver failure."""
-        args = [problem.x0, problem.REF, problem.ZP, np.asarray(problem.X_guess).T,
-                np.asarray(problem.U_guess).T]
-        if self.ocp.settings.formulation == "dual":
-            args.append(np.asarray(problem.H_guess).T)
+        args = self._args(problem)
         t0 = time.perf_counter()
         try:
             out = self._function(*args)
@@ -156,17 +190,19 @@ class NLPBackend:
         status, ok = _status(self.name, stats)
         X = np.asarray(out[0]).T
         U = np.asarray(out[1]).T
-        Hs = np.asarray(out[2]).T if len(out) > 2 else None
+        dual = self.ocp.settings.formulation == "dual"
+        Hs = np.asarray(out[2]).T if dual else None
+        Ss = np.asarray(out[-1]).T if self.ocp.soft else np.zeros((self.ocp.N, NS))
         finite = bool(np.all(np.isfinite(X)) and np.all(np.isfinite(U)))
         if not ok and finite and "too_small" in str(stats.get("return_status", "")).lower():
             # sqpmethod stops when the step is below min_step_size: accept the point as
             # "feasible" (not "optimal") when it satisfies every constraint to 1e-6.
-            res_args = [problem.x0, problem.REF, problem.ZP, X.T, U.T] + \
-                ([Hs.T] if Hs is not None else [])
+            res_args = args[:4] + [X.T, U.T] + ([Hs.T] if dual else []) + \
+                ([Ss.T] if self.ocp.soft else [])
             viol = float(np.max(np.asarray(self._residual(*res_args)), initial=0.0))
             if viol <= 1e-6:
                 status, ok = "feasible", True
         if ok and not finite:
             status, ok = "numerical_error", False
         return BackendSolution(X, U, status, ok, elapsed, stats.get("iter_count"),
-                               str(stats.get("return_status", "")), Hs)
+                               str(stats.get("return_status", "")), Hs, Ss)

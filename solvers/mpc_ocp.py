@@ -13,16 +13,19 @@ Cost (all terms least squares except the progress reward, so RTI can use Gauss-N
     J = sum_{k=1..N} [ w_p |p_k - r_k|^2                       (track the reference path)
                      + w_h |(|e_k| cos th_k, |e_k| sin th_k) - e_k|^2   (heading along it)
                      + w_v (v_k - vref_k)^2 + w_om omega_k^2
+                     + w_rev min(v_k, 0)^2                       (reverse only when needed)
                      - w_prog e_k . p_k ]                        (reward progress along e_k)
       + w_T |p_N - r_N|^2
       + sum_{k=0..N-1} [ w_a a_k^2 + w_al alpha_k^2
                        + w_j ((a_k - a_{k-1}) / dt)^2 + w_ja ((alpha_k - alpha_{k-1}) / dt)^2 ]
+      + sum_{k=1..N} [ w_sz s_z,k + w_sp s_p,k + w_sq (s_z,k^2 + s_p,k^2) ]   (soft constraints)
 
 where ``r_k`` is the reference point at stage ``k``, ``e_k`` the unit tangent of the reference
 path there scaled by a taper that vanishes at the goal, and ``vref_k`` the reference speed
 (see :func:`comet_opt.solvers.mpc.reference_path`). Constraints, stage-wise:
-``v_min <= v_k <= max_v``, ``|omega_k| <= max_omega`` (``k >= 1``), ``|a_k| <= max_accel``,
-``|alpha_k| <= max_alpha`` and the zone constraints of the chosen formulation:
+``v_min <= v_k <= max_v`` (``v_min = -max_reverse`` of the profile by default),
+``|omega_k| <= max_omega`` (``k >= 1``), ``|a_k| <= max_accel``, ``|alpha_k| <= max_alpha``, the
+zone constraints of the chosen formulation and the person constraints:
 
 * ``halfspace`` (convex): for zone ``j`` at stage ``k`` one separating half-space
   ``n_jk . p_k >= c_jk`` chosen from the warm start (``comet_opt.solvers.mpc.select_halfspaces``);
@@ -31,9 +34,30 @@ path there scaled by a taper that vanishes at the goal, and ``vref_k`` the refer
   ``|a_jk|^2 <= 1``: the point keeps distance ``>= margin`` from the zone iff such a hyperplane
   exists (separating-hyperplane theorem), with no choice made in advance.
 
+Person constraints (every predicted person ``i`` at stage ``k``, centre ``q_ik``, constant
+velocity): the robot keeps ``|p_k - q_ik| >= R_i = robot radius + person radius + margin``,
+
+* ``halfspace`` (QP/RTI): the tangent half-space of that disc facing the warm-start position,
+  ``n_ik . p_k >= n_ik . q_ik + R_i`` with ``n_ik`` the unit vector from ``q_ik`` to the guess
+  (a subset of the disc's outside, so conservative);
+* ``exact`` (NLP backends): ``sqrt(|p_k - q_ik|^2 + 1e-12) - R_i >= 0`` (non-convex).
+
+Soft constraints (``soft_constraints=True``, the default): every zone row of stage ``k`` is
+relaxed by one slack ``s_z,k >= 0`` and every person row by ``s_p,k >= 0`` (metres), charged
+in the cost with the exact L1 penalty ``w_sz s_z,k`` / ``w_sp s_p,k`` (plus a quadratic
+``w_sq s^2`` that keeps the QP strictly convex). An L1 penalty is exact: when the hard problem
+is feasible and the weight exceeds the constraint's multiplier, the soft problem has the same
+solution with zero slack; when it is not (a zone or a person walking into the robot), the
+problem stays feasible and the slack measures by how much the constraint could not be met.
+The person weight is three times the zone weight: contact is worse than entering a zone.
+Weights (100, 300, 100) rather than 1e3-1e4: with those, qrqp failed and osqp hit its
+iteration limit on 8 % of the steps of a crossing scene (badly scaled KKT systems), while the
+tracking multipliers here are O(1-10), far below 100.
+
 Parameters are packed per stage: ``REF`` (6 x N, columns ``k = 1..N``:
-``r_x, r_y, e_x, e_y, |e|, vref``) and ``ZP`` (rows x N; halfspace: ``n_x, n_y, c`` per zone;
-dual: the zone's vertices ``w_x, w_y`` padded to ``max_vertices``).
+``r_x, r_y, e_x, e_y, |e|, vref``), ``ZP`` (rows x N; halfspace: ``n_x, n_y, c`` per zone;
+dual: the zone's vertices ``w_x, w_y`` padded to ``max_vertices``) and ``PP`` (3 rows per person
+slot; halfspace: ``n_x, n_y, c``; exact: ``q_x, q_y, R``).
 """
 
 from __future__ import annotations
@@ -47,13 +71,18 @@ import numpy as np
 from comet_opt.models.profiles import RobotProfile
 from comet_opt.models.unicycle import Unicycle
 
-__all__ = ["MPCWeights", "MPCSettings", "NX", "NU", "NREF", "FORMULATIONS", "OCP",
-           "StageProblem", "BackendSolution", "rollout_function", "BufferedFunction"]
+__all__ = ["MPCWeights", "MPCSettings", "NX", "NU", "NREF", "NS", "FORMULATIONS",
+           "PERSON_FORMS", "OCP", "StageProblem", "BackendSolution", "rollout_function",
+           "BufferedFunction", "inactive_person_rows"]
 
 NX = 7
 NU = 2
 NREF = 6
+NS = 2          # slacks per stage: zones, people
 FORMULATIONS = ("halfspace", "dual")
+PERSON_FORMS = ("auto", "halfspace", "exact")
+#: An unused exact person slot sits this far (m) from the robot with radius 0.
+_FAR = 1.0e3
 
 
 def _check_number(obj, name: str, *, positive: bool = False, minimum: float | None = None):
@@ -69,7 +98,12 @@ def _check_number(obj, name: str, *, positive: bool = False, minimum: float | No
 
 @dataclass(frozen=True)
 class MPCWeights:
-    """Cost weights of the MPC (module docstring; SI units, all >= 0)."""
+    """Cost weights of the MPC (module docstring; SI units, all >= 0).
+
+    ``reverse`` penalises ``min(v, 0)^2`` so the robot reverses only when a constraint needs
+    it; ``zone_slack`` / ``person_slack`` are the L1 exact-penalty weights per metre of
+    violation and stage, ``slack_quadratic`` the small quadratic slack weight.
+    """
 
     position: float = 1.0
     terminal: float = 5.0
@@ -81,6 +115,10 @@ class MPCWeights:
     alpha: float = 0.05
     jerk: float = 0.01
     jerk_angular: float = 0.005
+    reverse: float = 5.0
+    zone_slack: float = 100.0
+    person_slack: float = 300.0
+    slack_quadratic: float = 100.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -130,8 +168,29 @@ class MPCSettings:
     zone_margin : float
         Required clearance from every forbidden zone (m) in both formulations; zones are
         already inflated by robot and person radius (SPEC §5).
-    v_min : float
-        Smallest speed (m/s); 0 forbids reversing.
+    max_people : int
+        Person slots per stage (the nearest people); fixed at compile time; 0 disables the
+        person constraints.
+    person_radius : float
+        Body radius of a person (m) when the observation gives none (SPEC §5: 0.3).
+    person_margin : float
+        Clearance kept beyond robot radius + person radius (m).
+    person_constraint : {"auto", "halfspace", "exact"}
+        Person constraint form (module docstring); ``auto``: ``exact`` for the NLP backends,
+        ``halfspace`` for the RTI backends.
+    soft_constraints : bool
+        Relax zone and person rows with L1-penalised slacks (module docstring); ``False``:
+        hard constraints (an infeasible QP then ends in the braking fallback).
+    slack_tolerance : float
+        A solution whose slack exceeds this (m) is reported as ``relaxed``: a zone or person
+        constraint could not be met.
+    kick_speed : float
+        RTI only: when the warm start stands still and the reference moves, linearise around
+        a warm start that accelerates to this speed (m/s; 0 disables;
+        :meth:`comet_opt.solvers.mpc.MPCController._standstill_kick`).
+    v_min : float or None
+        Smallest speed (m/s); ``None`` (default): ``-profile.max_reverse`` (a small reverse
+        speed when the profile allows it); 0 forbids reversing.
     preferred_speed : float or None
         Cruise speed of the reference (m/s); ``None``: the profile's ``max_v``.
     goal_tolerance : float
@@ -157,7 +216,14 @@ class MPCSettings:
     max_zones: int = 10
     max_vertices: int = 16
     zone_margin: float = 0.02
-    v_min: float = 0.0
+    max_people: int = 10
+    person_radius: float = 0.3
+    person_margin: float = 0.05
+    person_constraint: str = "auto"
+    soft_constraints: bool = True
+    slack_tolerance: float = 1e-3
+    kick_speed: float = 0.1
+    v_min: float | None = None
     preferred_speed: float | None = None
     goal_tolerance: float = 0.1
     deviation_length: float = 1.0
@@ -165,19 +231,25 @@ class MPCSettings:
 
     def __post_init__(self) -> None:
         for name, lo in (("N", 1), ("max_iter", 1), ("sqp_max_iter", 1), ("rti_iterations", 1),
-                         ("max_zones", 0), ("max_vertices", 3)):
+                         ("max_zones", 0), ("max_vertices", 3), ("max_people", 0)):
             val = getattr(self, name)
             if isinstance(val, bool) or int(val) != val or val < lo:
                 raise ValueError(f"{name}: must be an integer >= {lo}, got {val!r}")
             object.__setattr__(self, name, int(val))
         for name in ("dt", "tol", "qp_eps", "deviation_length"):
             _check_number(self, name, positive=True)
-        for name in ("zone_margin", "goal_tolerance"):
+        for name in ("zone_margin", "goal_tolerance", "person_margin", "kick_speed"):
             _check_number(self, name, minimum=0.0)
-        _check_number(self, "v_min")
-        for name in ("time_budget", "preferred_speed"):
+        for name in ("person_radius", "slack_tolerance"):
+            _check_number(self, name, positive=True)
+        if self.person_constraint not in PERSON_FORMS:
+            raise ValueError(f"person_constraint: must be one of {PERSON_FORMS}, "
+                             f"got {self.person_constraint!r}")
+        if not isinstance(self.soft_constraints, bool):
+            raise ValueError("soft_constraints: must be True or False")
+        for name in ("time_budget", "preferred_speed", "v_min"):
             if getattr(self, name) is not None:
-                _check_number(self, name, positive=True)
+                _check_number(self, name, positive=name != "v_min")
         if not isinstance(self.weights, MPCWeights):
             raise ValueError("weights: must be an MPCWeights")
         if self.formulation not in FORMULATIONS:
@@ -196,10 +268,20 @@ class MPCSettings:
 
 @dataclass(frozen=True)
 class OCP:
-    """The symbolic building blocks of the problem for one profile and settings."""
+    """The symbolic building blocks of the problem for one profile and settings.
+
+    ``person_form`` is the resolved person constraint form (``halfspace`` or ``exact``;
+    :func:`comet_opt.solvers.mpc.make_backend` resolves ``auto`` by backend).
+    """
 
     profile: RobotProfile
     settings: MPCSettings
+    person_form: str = "halfspace"
+
+    def __post_init__(self) -> None:
+        if self.person_form not in ("halfspace", "exact"):
+            raise ValueError(f"person_constraint: resolved form must be 'halfspace' or "
+                             f"'exact', got {self.person_form!r}")
 
     @property
     def N(self) -> int:
@@ -208,6 +290,19 @@ class OCP:
     @property
     def M(self) -> int:
         return self.settings.max_zones
+
+    @property
+    def P(self) -> int:
+        return self.settings.max_people
+
+    @property
+    def soft(self) -> bool:
+        return self.settings.soft_constraints
+
+    @property
+    def person_rows(self) -> int:
+        """Rows of ``PP`` per stage (3 per person slot)."""
+        return 3 * self.P
 
     @property
     def zone_rows(self) -> int:
@@ -222,7 +317,10 @@ class OCP:
 
     @property
     def v_bounds(self) -> tuple[float, float]:
-        return (max(self.settings.v_min, -self.profile.max_v), self.profile.max_v)
+        """``(v_min, max_v)``: ``v_min = -max_reverse`` unless the settings fix it."""
+        lo = -self.profile.max_reverse if self.settings.v_min is None else \
+            max(self.settings.v_min, -self.profile.max_v)
+        return (min(lo, self.profile.max_v), self.profile.max_v)
 
     def step(self, x, u):
         """Augmented dynamics ``X_{k+1} = (F(X_k[:5], U_k), U_k)``."""
@@ -238,6 +336,7 @@ class OCP:
             math.sqrt(w.heading) * (ref[4] * ca.sin(x[2]) - ref[3]),
             math.sqrt(w.speed) * (x[3] - ref[5]),
             math.sqrt(w.omega) * x[4],
+            math.sqrt(w.reverse) * ca.fmin(x[3], 0),
         )
         lin = -w.progress * (ref[2] * p[0] + ref[3] * p[1])
         return res, lin
@@ -253,10 +352,34 @@ class OCP:
     def terminal_terms(self, x, ref):
         return math.sqrt(self.settings.weights.terminal) * (x[:2] - ref[0:2])
 
-    def halfspace_g(self, p, zp):
+    def halfspace_g(self, p, zp, slots: int | None = None):
         """``n_j . p - c_j`` for every zone slot ``j`` (>= 0 required)."""
+        m = self.M if slots is None else slots
         return ca.vertcat(*[zp[3 * j] * p[0] + zp[3 * j + 1] * p[1] - zp[3 * j + 2]
-                            for j in range(self.M)])
+                            for j in range(m)])
+
+    def person_g(self, p, pp):
+        """Person rows of one stage (>= 0 required), in the resolved ``person_form``."""
+        if self.person_form == "halfspace":
+            return self.halfspace_g(p, pp, self.P)
+        return ca.vertcat(*[ca.sqrt((p[0] - pp[3 * i]) ** 2 + (p[1] - pp[3 * i + 1]) ** 2
+                                    + 1e-12) - pp[3 * i + 2] for i in range(self.P)])
+
+    def slack_cost(self, s):
+        """Exact L1 penalty plus the small quadratic of the stage slacks ``(s_z, s_p)``."""
+        w = self.settings.weights
+        return w.zone_slack * s[0] + w.person_slack * s[1] + \
+            w.slack_quadratic * (s[0] ** 2 + s[1] ** 2)
+
+
+def inactive_person_rows(ocp: OCP, x0, N: int | None = None) -> np.ndarray:
+    """``PP`` (3 P, N) with every person slot unused (trivially satisfied rows)."""
+    N = ocp.N if N is None else N
+    if ocp.person_form == "halfspace":
+        col = np.tile([0.0, 0.0, -1.0], ocp.P)
+    else:
+        col = np.tile([float(x0[0]) + _FAR, float(x0[1]), 0.0], ocp.P)
+    return np.repeat(col[:, None], N, axis=1)
 
 
 @dataclass
@@ -265,7 +388,8 @@ class StageProblem:
 
     ``x0`` (7,), ``REF`` (6, N), ``ZP`` (zone rows, N), ``X_guess`` (N + 1, 7),
     ``U_guess`` (N, 2) and, for the dual form, ``H_guess`` (N, 3 M): hyperplanes
-    ``(a_x, a_y, b)`` per zone slot for stages ``1..N``.
+    ``(a_x, a_y, b)`` per zone slot for stages ``1..N``. ``PP`` (3 P, N): person rows
+    (``None``: no people); ``S_guess`` (N, 2): slack warm start (``None``: zeros).
     """
 
     x0: object
@@ -274,6 +398,8 @@ class StageProblem:
     X_guess: object
     U_guess: object
     H_guess: object = None
+    PP: object = None
+    S_guess: object = None
 
 
 @dataclass
@@ -284,6 +410,7 @@ class BackendSolution:
     step at a point that satisfies every constraint to 1e-6), ``solved`` (RTI: the QPs of
     this step were solved; not a converged NLP), ``iteration_limit``, ``time_limit``,
     ``infeasible``, ``numerical_error`` or ``error``; ``success`` is True only for the first three.
+    ``S`` (N, 2): the slacks ``(s_z, s_p)`` per stage (zeros for hard constraints).
     """
 
     X: object
@@ -294,6 +421,7 @@ class BackendSolution:
     iterations: int | None = None
     message: str = ""
     H: object = None
+    S: object = None
 
 
 def rollout_function(ocp: OCP) -> ca.Function:

@@ -104,6 +104,18 @@ def test_load_profile_yaml_example():
     assert isinstance(p, RobotProfile)
     assert (p.name, p.max_v, p.max_alpha, p.cmd_type) == ("example_robot", 0.5, 2.0,
                                                           "TwistStamped")
+    assert p.max_reverse == 0.1
+
+
+def test_max_reverse_is_optional_and_validated():
+    p = RobotProfile("r", 0.5, 1.0, 1.0, 1.0, 0.2)
+    assert p.max_reverse == 0.0
+    for prof in PROFILES.values():
+        assert 0.0 < prof.max_reverse <= prof.max_v and "reverse" in prof.source
+    with pytest.raises(ValueError, match="max_reverse"):
+        RobotProfile("r", 0.5, 1.0, 1.0, 1.0, 0.2, max_reverse=0.6)
+    with pytest.raises(ValueError, match="max_reverse"):
+        RobotProfile("r", 0.5, 1.0, 1.0, 1.0, 0.2, max_reverse=-0.1)
 
 
 @pytest.mark.parametrize("text, field", [

@@ -8,3 +8,4 @@ radius: 0.2         # m
 cmd_topic: /cmd_vel
 cmd_type: TwistStamped
 source: "example values, not a real robot"
+max_reverse: 0.1    # m/s (optional; default 0: never reverse)
