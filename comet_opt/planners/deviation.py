@@ -28,8 +28,10 @@ and its ``fallback`` triggers when the forward cone is blocked. Without the limi
 outside every zone always finds an unblocked point behind it, so the fallback of eqs. 17-18
 could never trigger in front of a wall of people. For the same reason the corridor's walls
 enter CoMet's problem as zones of their own (:func:`wall_zones`, never fallback candidates).
-Frozone's ``phi`` is clipped to the same bound. ``max_deviation=None`` gives the unrestricted
-SPEC §6 problems.
+Frozone gets the same treatment (:func:`frozone_scene_deviation`: the same wall and cone
+zones in its ``phi_1`` problem, ``phi_2`` only within the bound), so both share ``t_h``, the
+constraint, the inflation, the sensing box, the walls and the limit. ``max_deviation=None``
+gives the unrestricted SPEC §6 problems.
 """
 
 from __future__ import annotations
