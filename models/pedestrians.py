@@ -144,24 +144,36 @@ class ZoneForecast:
         for k, zs in enumerate(stages):
             if len(zs) != M:
                 raise ValueError(f"zones[{k}]: expected {M} zones like stage 0, got {len(zs)}")
-        E = max([z.A.shape[0] for zs in stages for z in zs] + [3])
-        A = np.zeros((S, M, E, 2))
-        b = np.full((S, M, E), -1.0)
-        V = np.zeros((S, M, E, 2))
-        W = np.zeros((S, M, E, 2))
-        active = np.zeros((S, M), dtype=bool)
-        for k, zs in enumerate(stages):
-            for j, z in enumerate(zs):
-                m = z.A.shape[0]
-                if not z.has_interior:
-                    continue
-                active[k, j] = True
-                A[k, j, :m], b[k, j, :m] = z.A, z.b
-                A[k, j, m:], b[k, j, m:] = z.A[0], z.b[0]
-                V[k, j, :m] = z.vertices
-                W[k, j, :m] = z.vertices[(np.arange(m) + 1) % m]
-                V[k, j, m:] = z.vertices[0]
-                W[k, j, m:] = z.vertices[0]
+        flat = [z for zs in stages for z in zs]
+        m = np.array([z.A.shape[0] if z.has_interior else 0 for z in flat], dtype=int)
+        E = max(int(m.max()) if m.size else 0, 3)
+        A = np.zeros((S * M, E, 2))
+        b = np.full((S * M, E), -1.0)
+        V = np.zeros((S * M, E, 2))
+        W = np.zeros((S * M, E, 2))
+        active = m > 0
+        if active.any():
+            # One gather for every zone: edge e of zone j is row off_j + e of the stacked
+            # arrays; padding repeats edge 0 (normal, offset) and vertex 0 (degenerate edge).
+            live = [z for z, a in zip(flat, active, strict=True) if a]
+            mm = m[active]
+            off = np.concatenate([[0], np.cumsum(mm)[:-1]])
+            e = np.arange(E)[None, :]
+            inside = e < mm[:, None]
+            src = off[:, None] + np.where(inside, e, 0)
+            nxt = off[:, None] + np.where(inside, (e + 1) % mm[:, None], 0)
+            Acat = np.concatenate([z.A for z in live])
+            bcat = np.concatenate([z.b for z in live])
+            Vcat = np.concatenate([z.vertices for z in live])
+            A[active] = Acat[src]
+            b[active] = bcat[src]
+            V[active] = Vcat[src]
+            W[active] = Vcat[nxt]
+        A = A.reshape(S, M, E, 2)
+        b = b.reshape(S, M, E)
+        V = V.reshape(S, M, E, 2)
+        W = W.reshape(S, M, E, 2)
+        active = active.reshape(S, M)
         coh = tuple(z.cohesion for z in stages[0]) if S else ()
         return cls(A, b, V, W, active, coh)
 
@@ -177,7 +189,8 @@ class ZoneForecast:
         t = np.arange(int(n_stages) + 1) * float(dt)
         shift = t[:, None, None, None] * vel[None, :, None, :]          # (S, M, 1, 2)
         A = np.broadcast_to(base.A, (t.size,) + base.A.shape[1:]).copy()
-        b = base.b + np.einsum("smei,smei->sme", A, np.broadcast_to(shift, A.shape))
+        Av = base.A[0, :, :, 0] * vel[:, None, 0] + base.A[0, :, :, 1] * vel[:, None, 1]
+        b = base.b + t[:, None, None] * Av[None]                      # a . (z + v t) <= b
         V = base.V + shift
         W = base.W + shift
         active = np.broadcast_to(base.active, (t.size, M)).copy()

@@ -392,13 +392,19 @@ def reference_path(state: np.ndarray, goal: np.ndarray, deviation: DeviationResu
     seg, seg_len = seg[keep], seg_len[keep]
     cum = np.concatenate([[0.0], np.cumsum(seg_len)])
     L = float(cum[-1])
-    s_k = np.empty(N)
-    v_k = np.empty(N)
+    s_list, v_list = [], []
     s, v = 0.0, v0
-    for k in range(N):
-        v = min(v_pref, v + a_ref * dt, math.sqrt(max(0.0, 2.0 * a_ref * (L - s))))
+    two_a = 2.0 * a_ref
+    dv = a_ref * dt
+    sqrt = math.sqrt
+    for _ in range(N):           # floats: ~10x faster than numpy scalars for N = 20
+        rest = L - s
+        v = min(v_pref, v + dv, sqrt(two_a * rest) if rest > 0.0 else 0.0)
         s = min(L, s + v * dt)
-        s_k[k], v_k[k] = s, v
+        s_list.append(s)
+        v_list.append(v)
+    s_k = np.array(s_list)
+    v_k = np.array(v_list)
     REF[0] = np.interp(s_k, cum, P[:, 0])
     REF[1] = np.interp(s_k, cum, P[:, 1])
     idx = np.clip(np.searchsorted(cum, s_k, side="right") - 1, 0, seg.shape[0] - 1)
@@ -416,10 +422,11 @@ def select_halfspaces(points: np.ndarray, A: np.ndarray, b: np.ndarray, V: np.nd
 
     Parameters
     ----------
-    points : ndarray (K, 2)
-        Warm-start positions ``p_k``.
-    A, b, V, W : ndarray (K, M, E, ...)
-        Zone half-spaces and edges at the same stages (:class:`ZoneForecast` layout).
+    points : ndarray (K, 2) or (K, M, 2)
+        Warm-start positions ``p_k`` (the same for every zone, or one per zone and stage).
+    A, b, V, W : ndarray (K, M, E, ...) or (M, E, ...)
+        Zone half-spaces and edges at the same stages (:class:`ZoneForecast` layout), or the
+        same zones at every stage.
     margin : float
         Clearance added to ``c`` (m).
 
@@ -432,28 +439,39 @@ def select_halfspaces(points: np.ndarray, A: np.ndarray, b: np.ndarray, V: np.nd
     c0 : ndarray (K, M)
         ``n . q`` (outside) or the edge offset (inside); the constraint is ``n . p >= c0 +
         margin``.
+
+    Notes
+    -----
+    Vectors are complex numbers ``x + i y`` here (``a . p = Re(conj(a) p)``): half the numpy
+    calls of the component form, which is what this function's cost is made of.
     """
     P = np.asarray(points, dtype=float)
-    s = np.einsum("kmei,ki->kme", A, P) - b
-    iface = s.argmax(axis=2)
-    smax = np.take_along_axis(s, iface[..., None], axis=2)[..., 0]
-    D = W - V
-    rel = P[:, None, None, :] - V
-    dd = np.einsum("kmei,kmei->kme", D, D)
-    t = np.clip(np.einsum("kmei,kmei->kme", rel, D) / np.maximum(dd, 1e-18), 0.0, 1.0)
-    Q = V + t[..., None] * D
-    d2 = np.einsum("kmei,kmei->kme", P[:, None, None, :] - Q, P[:, None, None, :] - Q)
-    ie = d2.argmin(axis=2)
-    q = np.take_along_axis(Q, ie[..., None, None], axis=2)[:, :, 0, :]
-    dist = np.sqrt(np.take_along_axis(d2, ie[..., None], axis=2)[..., 0])
+    Pc = P[..., 0] + 1j * P[..., 1]
+    Pc = Pc[:, None, None] if Pc.ndim == 1 else Pc[:, :, None]          # (K, 1|M, 1)
+    Ac = A[..., 0] + 1j * A[..., 1]
+    Vc = V[..., 0] + 1j * V[..., 1]
+    Dc = (W[..., 0] + 1j * W[..., 1]) - Vc
+    dd = np.maximum(Dc.real ** 2 + Dc.imag ** 2, 1e-18)
+    s = (np.conj(Ac) * Pc).real - b                                    # (K, M, E)
+    K, M, E = s.shape
+    rel = Pc - Vc
+    t = np.clip((np.conj(Dc) * rel).real / dd, 0.0, 1.0)
+    ex = rel - t * Dc                                                  # p - q per edge
+    d2 = ex.real ** 2 + ex.imag ** 2
+    rows = np.arange(K * M) * E
+    iface = rows + s.reshape(-1, E).argmax(axis=1)
+    ie = rows + d2.reshape(-1, E).argmin(axis=1)
+    smax = s.reshape(-1)[iface]
+    dist = np.sqrt(d2.reshape(-1)[ie])
+    e_near = ex.reshape(-1)[ie]
+    q = np.broadcast_to(Pc, s.shape).reshape(-1)[ie] - e_near
     outside = (smax > 0.0) & (dist > 1e-9)
-    n_face = np.take_along_axis(A, iface[..., None, None], axis=2)[:, :, 0, :]
-    b_face = np.take_along_axis(b, iface[..., None], axis=2)[..., 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n_out = (P[:, None, :] - q) / dist[..., None]
-    n = np.where(outside[..., None], n_out, n_face)
-    c0 = np.where(outside, np.einsum("kmi,kmi->km", n_out, q), b_face)
-    return n, c0 + margin
+    n_face = np.broadcast_to(Ac, s.shape).reshape(-1)[iface]
+    b_face = np.broadcast_to(b, s.shape).reshape(-1)[iface]
+    nc = np.where(outside, e_near / np.where(outside, dist, 1.0), n_face)
+    c0 = np.where(outside, (np.conj(nc) * q).real, b_face)
+    n = np.stack([nc.real, nc.imag], axis=-1).reshape(K, M, 2)
+    return n, c0.reshape(K, M) + margin
 
 
 def _outer_polygon(V: np.ndarray, m: int) -> np.ndarray:
@@ -513,7 +531,10 @@ class MPCController:
         self._u_prev = np.zeros(NU)
 
     # -- parts of a step ----------------------------------------------------------------------
-    def _forecast(self, obs: MPCObservation) -> ZoneForecast | None:
+    def _forecast(self, obs: MPCObservation):
+        """The zones over the horizon: a :class:`ZoneForecast`, or ``(base, velocities)``
+        for current zones that translate (the CoMet case; the half-space form then works in
+        each zone's own frame instead of building every stage), or ``None``."""
         N, dt = self.settings.N, self.settings.dt
         z = obs.zones
         if isinstance(z, ZoneForecast):
@@ -524,7 +545,11 @@ class MPCController:
                 return None
             if isinstance(z[0], Zone):
                 vel = np.zeros((len(z), 2)) if obs.zone_velocities is None \
-                    else obs.zone_velocities
+                    else np.asarray(obs.zone_velocities, dtype=float).reshape(len(z), 2)
+                if not np.all(np.isfinite(vel)):
+                    raise ValueError("zone_velocities: values must be finite")
+                if self.settings.formulation == "halfspace":
+                    return ZoneForecast.from_zones([z]), vel
                 return ZoneForecast.translating(z, vel, N, dt)
             f = ZoneForecast.from_zones(z)
         if f.n_zones == 0:
@@ -537,18 +562,36 @@ class MPCController:
 
     def _zone_parameters(self, f: ZoneForecast | None, X_guess: np.ndarray,
                          allowed: int | None, x0: np.ndarray):
-        """``ZP`` (rows, N), ``H_guess`` (N, 3M) and the constrained zone indices."""
+        """``ZP`` (rows, N), ``H_guess`` (N, 3M; ``None`` for the half-space form) and the
+        constrained zone indices (the nearest ``max_zones`` forbidden ones, ties by index)."""
         s, N, M = self.settings, self.settings.N, self.settings.max_zones
         dual = s.formulation == "dual"
         nv = s.max_vertices
+        if isinstance(f, tuple):          # translating zones, half-space form
+            return self._translating_halfspaces(f[0], f[1], X_guess, allowed, x0)
         back = x0[:2] - 100.0 * np.array([math.cos(x0[2]), math.sin(x0[2])])
         chosen: list[int] = []
         if f is not None and M > 0:
-            cand = [j for j in range(f.n_zones) if j != allowed and f.active[1:, j].any()]
-            if cand:
+            cand = f.active[1:].any(axis=0)
+            if allowed is not None and 0 <= allowed < cand.size:
+                cand[allowed] = False
+            if cand.any():
                 d0 = f.signed_distance(0, x0[None, :2])[0]
                 d0 = np.where(np.isfinite(d0), d0, 1e9)
-                chosen = sorted(cand, key=lambda j: (d0[j], j))[:M]
+                idx = np.nonzero(cand)[0]
+                chosen = idx[np.argsort(d0[idx], kind="stable")][:M].tolist()
+        if not dual:
+            # Half-spaces of the chosen zones only; unused slots are the row (0, 0, -1).
+            zp = np.zeros((N, M, 3))
+            zp[..., 2] = -1.0
+            if chosen:
+                m = len(chosen)
+                n, c0 = select_halfspaces(X_guess[1:, :2], f.A[1:, chosen], f.b[1:, chosen],
+                                          f.V[1:, chosen], f.W[1:, chosen], s.zone_margin)
+                act = f.active[1:, chosen]
+                zp[:, :m, :2] = np.where(act[..., None], n, 0.0)
+                zp[:, :m, 2] = np.where(act, c0, -1.0)
+            return zp.reshape(N, 3 * M).T.copy(), None, chosen
         E = f.A.shape[2] if f is not None else 3
         A = np.zeros((N, M, E, 2))
         b = np.zeros((N, M, E))
@@ -566,15 +609,37 @@ class MPCController:
             used[:, slot] = act
         n, c0 = select_halfspaces(X_guess[1:, :2], A, b, V, W, 0.0)
         H_guess = np.concatenate([n, c0[..., None]], axis=2).reshape(N, 3 * M)
-        if not dual:
-            zp = np.concatenate([n, (c0 + s.zone_margin)[..., None]], axis=2)  # (N, M, 3)
-            zp[~used] = (0.0, 0.0, -1.0)
-            return zp.reshape(N, 3 * M).T.copy(), H_guess, chosen
         if E > nv:
             verts = _outer_polygon(V, nv)
         else:
             verts = np.concatenate([V, np.repeat(V[:, :, :1], nv - E, axis=2)], axis=2)
         return verts.reshape(N, 2 * nv * M).T.copy(), H_guess, chosen
+
+    def _translating_halfspaces(self, base: ZoneForecast, vel: np.ndarray, X_guess: np.ndarray,
+                                allowed: int | None, x0: np.ndarray):
+        """Half-space rows for zones that move rigidly with ``vel`` (eq. 13): the guess
+        ``p_k`` is taken into zone ``j``'s frame at stage ``k`` (``p_k - v_j k dt``), the
+        half-space chosen there against the current zone and shifted back
+        (``c += n . v_j k dt``): the same rows as on the translated zones, without them."""
+        s, N, M = self.settings, self.settings.N, self.settings.max_zones
+        zp = np.zeros((N, M, 3))
+        zp[..., 2] = -1.0
+        cand = base.active[0].copy()
+        if allowed is not None and 0 <= allowed < cand.size:
+            cand[allowed] = False
+        chosen: list[int] = []
+        if M > 0 and cand.any():
+            d0 = base.signed_distance(0, x0[None, :2])[0]
+            idx = np.flatnonzero(cand)
+            chosen = idx[np.argsort(d0[idx], kind="stable")][:M].tolist()
+            m = len(chosen)
+            shift = (s.dt * np.arange(1, N + 1))[:, None, None] * vel[chosen][None]   # N,m,2
+            n, c0 = select_halfspaces(X_guess[1:, None, :2] - shift, base.A[0, chosen],
+                                      base.b[0, chosen], base.V[0, chosen], base.W[0, chosen],
+                                      s.zone_margin)
+            zp[:, :m, :2] = n
+            zp[:, :m, 2] = c0 + n[..., 0] * shift[..., 0] + n[..., 1] * shift[..., 1]
+        return zp.reshape(N, 3 * M).T.copy(), None, chosen
 
     def _people_parameters(self, obs: MPCObservation, X_guess: np.ndarray, x0: np.ndarray,
                            REF: np.ndarray):
@@ -608,40 +673,42 @@ class MPCController:
         nc = chosen.size
         R = R_all[chosen]
         t = dt * np.arange(1, N + 1)
-        Q = pos[chosen][None] + t[:, None, None] * obs.people_velocities[chosen][None]  # N,c,2
+        vel = obs.people_velocities[chosen]
+        # complex positions x + i y: Q (N, c) predicted centres
+        Q = (pos[chosen, 0] + 1j * pos[chosen, 1])[None] + t[:, None] * \
+            (vel[:, 0] + 1j * vel[:, 1])[None]
         rows = np.empty((N, P, 3))
         if ocp.person_form == "exact":
             rows[:] = (x0[0] + _FAR, x0[1], 0.0)
-            rows[:, :nc, :2] = Q
+            rows[:, :nc, 0] = Q.real
+            rows[:, :nc, 1] = Q.imag
             rows[:, :nc, 2] = R
         else:
             rows[:] = (0.0, 0.0, -1.0)
-            D = X_guess[1:, None, :2] - Q
-            dist = np.hypot(D[..., 0], D[..., 1])
-            D0 = x0[None, None, :2] - Q
-            d0s = np.hypot(D0[..., 0], D0[..., 1])
-            back = np.array([-math.cos(x0[2]), -math.sin(x0[2])])
-            with np.errstate(invalid="ignore", divide="ignore"):
-                n = np.where((dist > 1e-9)[..., None], D / dist[..., None],
-                             np.where((d0s > 1e-9)[..., None], D0 / d0s[..., None], back))
-                dist = np.where(dist > 1e-9, dist, d0s)
-            e = REF[2:4].T.copy()                                          # (N, 2)
-            weak = np.hypot(e[:, 0], e[:, 1]) < 0.1
-            th = X_guess[1:, 2]
-            e[weak] = np.stack([np.cos(th[weak]), np.sin(th[weak])], axis=1)
-            e /= np.hypot(e[:, 0], e[:, 1])[:, None]
-            ne = np.einsum("kci,ki->kc", n, e)
-            cross = e[:, None, 0] * n[..., 1] - e[:, None, 1] * n[..., 0]  # side of n
-            side = np.where(cross > 0.0, 1.0, -1.0)                        # tie: keep right
+            D = (X_guess[1:, 0] + 1j * X_guess[1:, 1])[:, None] - Q
+            dist = np.abs(D)
+            small = dist <= 1e-9
+            if small.any():     # guess on a centre: from the robot, else against the heading
+                D0 = (x0[0] + 1j * x0[1]) - Q
+                D = np.where(small, np.where(np.abs(D0) > 1e-9, D0,
+                                             -np.exp(1j * x0[2]) * 1e-9), D)
+                dist = np.abs(D)
+            n = D / dist
+            e = REF[2] + 1j * REF[3]                                       # (N,)
+            weak = np.abs(e) < 0.1
+            if weak.any():
+                e = np.where(weak, np.exp(1j * X_guess[1:, 2]), e)
+            e = e / np.abs(e)
+            z = n * np.conj(e)[:, None]          # n in the frame of e: (n . e, e x n)
+            side = np.where(z.imag > 0.0, 1.0, -1.0)                       # tie: keep right
             # angle from n to the lane normal side * perp(e), and the largest allowed turn
-            to_lane = np.arccos(np.clip(side * cross, -1.0, 1.0))
-            gamma = np.arccos(np.clip(R[None] / np.maximum(dist, 1e-9), 0.0, 1.0))
-            beta = -side * np.where(ne < 0.0, np.minimum(to_lane, 0.9 * gamma), 0.0)
-            cb, sb = np.cos(beta), np.sin(beta)
-            n = np.stack([cb * n[..., 0] - sb * n[..., 1], sb * n[..., 0] + cb * n[..., 1]],
-                         axis=-1)
-            rows[:, :nc, :2] = n
-            rows[:, :nc, 2] = np.einsum("kci,kci->kc", n, Q) + R
+            to_lane = np.arccos(np.clip(side * z.imag, -1.0, 1.0))
+            gamma = np.arccos(np.clip(R[None] / dist, 0.0, 1.0))
+            beta = -side * np.where(z.real < 0.0, np.minimum(to_lane, 0.9 * gamma), 0.0)
+            n = n * np.exp(1j * beta)
+            rows[:, :nc, 0] = n.real
+            rows[:, :nc, 1] = n.imag
+            rows[:, :nc, 2] = (np.conj(n) * Q).real + R
         return rows.reshape(N, 3 * P).T.copy(), chosen.tolist()
 
     def _standstill_kick(self, U_guess: np.ndarray, X_guess: np.ndarray,

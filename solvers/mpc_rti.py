@@ -22,8 +22,14 @@ and people).
 Rows that no reachable position can violate (``n . p_0 - c > k dt max|v|`` at stage ``k``) are
 left out (daqp) or unbounded (osqp): they cannot be active at the rolled-out plan, and daqp's
 dense active-set cost grows with the rows. daqp also gets only the slacks of stages that have
-rows; osqp keeps one fixed pattern. The returned ``S`` is the violation of the returned plan
-(the slack it actually needs), per stage, for zones and for people.
+rows; osqp keeps one fixed pattern. daqp also leaves out speed rows whose bound no admissible
+acceleration sequence can reach (speeds are exactly linear in the accelerations), and gives a
+slack only to the (stage, kind) pairs that have a row closer than ``_AT_RISK = 0.1 m`` at the
+linearisation point; the other rows stay hard. ``dU = 0`` with those slacks is feasible, so
+the QP stays feasible; the difference from the fully soft QP is that a row satisfied by more
+than 0.1 m at the warm start cannot be given up in this step (stricter, not looser). The
+returned ``S`` is the violation of the returned plan (the slack it actually needs), per
+stage, for zones and for people.
 """
 
 from __future__ import annotations
@@ -51,6 +57,8 @@ __all__ = ["RTIBackend", "RTI_BACKENDS"]
 
 RTI_BACKENDS = ("rti-osqp", "rti-daqp")
 _BIG = 1e20
+#: daqp: rows closer than this (m) at the linearisation point get their stage's slack.
+_AT_RISK = 0.1
 
 
 class RTIBackend:
@@ -101,7 +109,6 @@ class RTIBackend:
         n = NU * N
         self._n = n
         self._ns = NS * N if ocp.soft else 0
-        self._eps = 1e-8 * np.eye(n)
         self._slack_lin = np.tile([w.zone_slack, w.person_slack], N)
         self._slack_hess = 2.0 * w.slack_quadratic
         # A stage-k position lies within k dt max|v| of the current one (RK4 steps are convex
@@ -109,6 +116,13 @@ class RTIBackend:
         self._reach = max(v_hi, -v_lo) * ocp.settings.dt * np.arange(1, N + 1) + 1e-6
         self._kind = np.concatenate([np.zeros(M, dtype=int), np.ones(P, dtype=int)])
         self._roll = BufferedFunction(rollout_function(ocp))
+        self._no_people = inactive_person_rows(ocp, np.zeros(NX))   # x0-free in this form
+        self._all_slacks = np.arange(self._ns)
+        self._no_slacks = np.zeros(0, dtype=int)
+        if self.qp == "daqp":
+            import daqp
+
+            self._daqp = daqp
         if self.qp == "osqp":
             nz = n + self._ns
             K = M + P
@@ -136,19 +150,6 @@ class RTIBackend:
             self._m = m
 
     # -- the QP ----------------------------------------------------------------------------------
-    def _solve_daqp(self, H, q, G, lg, ug, lz, uz):
-        import daqp
-
-        bu = np.concatenate([uz, np.minimum(ug, _BIG)])
-        bl = np.concatenate([lz, np.maximum(lg, -_BIG)])
-        sense = np.zeros(bu.size, dtype=np.int32)
-        x, _, flag, info = daqp.solve(np.ascontiguousarray(H), q, np.ascontiguousarray(G),
-                                      bu, bl, sense)
-        its = int(info.get("iterations", 0))
-        if flag >= 1:
-            return np.asarray(x), its, f"daqp exitflag {flag}"
-        return None, its, f"daqp exitflag {flag}" + (" (infeasible)" if flag == -1 else "")
-
     def _solve_osqp(self, H, q, G, lg, ug, lz, uz):
         import osqp
 
@@ -184,7 +185,7 @@ class RTIBackend:
         if ocp.M:
             parts.append(np.asarray(problem.ZP, dtype=float).reshape(ocp.M, 3, N))
         if ocp.P:
-            PP = inactive_person_rows(ocp, x0) if problem.PP is None else problem.PP
+            PP = self._no_people if problem.PP is None else problem.PP
             parts.append(np.asarray(PP, dtype=float).reshape(ocp.P, 3, N))
         if not parts:
             return np.zeros((0, 2, N)), np.zeros((0, N)), np.zeros((0, N), dtype=bool)
@@ -194,73 +195,115 @@ class RTIBackend:
         slack0 = nrm[:, 0, :] * x0[0] + nrm[:, 1, :] * x0[1] - c           # (K, N)
         return nrm, c, used & (slack0 <= self._reach)
 
+    def _speed_rows(self, x0: np.ndarray) -> np.ndarray:
+        """Speed rows (of the 2N) whose bound some admissible control could reach.
+
+        ``v_k = v_0 + dt sum_{i<k} a_i`` exactly (likewise ``omega``) with ``|a_i| <=
+        max_accel``: a bound outside ``v_0 +- k dt max_accel`` can never be active."""
+        ocp = self.ocp
+        prof, N, dt = ocp.profile, ocp.N, ocp.settings.dt
+        k = dt * np.arange(1, N + 1)
+        v0, w0 = float(x0[3]), float(x0[4])
+        v_lo, v_hi = ocp.v_bounds
+        kv = (v0 + k * prof.max_accel > v_hi - 1e-9) | (v0 - k * prof.max_accel < v_lo + 1e-9)
+        kw = (np.abs(w0) + k * prof.max_alpha > prof.max_omega - 1e-9)
+        return np.flatnonzero(np.concatenate([kv, kw]))
+
     def solve(self, problem: StageProblem) -> BackendSolution:
         """Run ``rti_iterations`` linearise-and-solve rounds; never raises."""
         ocp, N, n = self.ocp, self.ocp.N, self._n
-        U = np.asarray(problem.U_guess, dtype=float).reshape(-1).copy()
-        x0 = np.asarray(problem.x0, dtype=float)
         t0 = time.perf_counter()
+        U = np.array(problem.U_guess, dtype=float).reshape(-1)
+        x0 = np.asarray(problem.x0, dtype=float)
         its = 0
         msg = ""
         nrm, c, live = self._rows(problem, x0)
         rk, rn = np.nonzero(live)                       # kept rows: slot, stage
         nr = rk.size
-        nrm_r = nrm[rk, :, rn]                          # (R, 2)
-        c_r = c[rk, rn]
+        nx_r, ny_r, c_r = nrm[rk, 0, rn], nrm[rk, 1, rn], c[rk, rn]
+        key = NS * rn + self._kind[rk] if self._ns else None
+        m2 = 2 * N
         daqp_qp = self.qp == "daqp"
-        if self._ns and daqp_qp:
-            # daqp is dense: only the slacks of (stage, kind) pairs that have rows.
-            skey = NS * rn + self._kind[rk]
-            s_used, s_col = np.unique(skey, return_inverse=True)
-        elif self._ns:
-            s_used = np.arange(self._ns)
-            s_col = NS * rn + self._kind[rk]
+        if daqp_qp:
+            spd = self._speed_rows(x0)
+            ms = spd.size
         else:
-            s_used = np.zeros(0, dtype=int)
-            s_col = None
-        ns = s_used.size
-        nz = n + ns
-        H = np.zeros((nz, nz))
-        q = np.zeros(nz)
-        if ns:
-            H[np.arange(n, nz), np.arange(n, nz)] = self._slack_hess
-            q[n:] = self._slack_lin[s_used]
-        lz = np.concatenate([np.zeros(n), np.zeros(ns)])
-        uz = np.concatenate([np.zeros(n), np.full(ns, _BIG)])
+            K = nrm.shape[0]
+            nz = n + self._ns
+            G = np.zeros((self._m, nz))
+            rows = m2 + rn * K + rk
+            if self._ns:
+                G[rows, n + key] = 1.0
+            lg = np.full(self._m, -_BIG)
+            ug = np.full(self._m, _BIG)
+            lz = np.zeros(nz)
+            uz = np.full(nz, _BIG)
+            H = np.zeros((nz, nz))
+            q = np.zeros(nz)
+            if self._ns:
+                H[np.arange(n, nz), np.arange(n, nz)] = self._slack_hess
+                q[n:] = self._slack_lin
+        diag_n = np.arange(n)
         for _ in range(ocp.settings.rti_iterations):
             r, Jr, glin, Y, JY = self._lin(x0, U, problem.REF)
             r = r.reshape(-1)
-            H[:n, :n] = 2.0 * (Jr.T @ Jr) + self._eps
-            q[:n] = 2.0 * (Jr.T @ r) + glin.reshape(-1)
             Y = Y.reshape(-1)
-            Pk = Y[2 * N:].reshape(2, N)                            # p_x, p_y per stage
-            JP = JY[2 * N:].reshape(2, N, n)
-            g_r = nrm_r[:, 0] * Pk[0, rn] + nrm_r[:, 1] * Pk[1, rn] - c_r
-            G_r = nrm_r[:, :1] * JP[0, rn] + nrm_r[:, 1:] * JP[1, rn]   # (R, n)
-            lz[:n] = self._lbu - U
-            uz[:n] = self._ubu - U
+            Hu = Jr.T @ Jr
+            Hu *= 2.0
+            Hu[diag_n, diag_n] += 1e-8
+            qu = 2.0 * (Jr.T @ r) + glin.reshape(-1)
+            g_r = nx_r * Y[m2 + rn] + ny_r * Y[3 * N + rn] - c_r
+            G_r = nx_r[:, None] * JY[m2 + rn] + ny_r[:, None] * JY[3 * N + rn]   # (R, n)
             if daqp_qp:
-                G = np.zeros((2 * N + nr, nz))
-                G[:2 * N, :n] = JY[:2 * N]
-                G[2 * N:, :n] = G_r
+                # Dense: slacks only for the (stage, kind) pairs with a row closer than
+                # _AT_RISK at the linearisation point; the other rows are kept hard. dU = 0
+                # with those slacks is feasible, so the QP always is.
+                if self._ns and nr:
+                    mask = np.zeros(self._ns, dtype=bool)
+                    mask[key[g_r < _AT_RISK]] = True
+                    s_used = np.flatnonzero(mask)
+                else:
+                    s_used = self._no_slacks
+                ns = s_used.size
+                nz = n + ns
+                H = np.zeros((nz, nz))
+                H[:n, :n] = Hu
+                q = np.empty(nz)
+                q[:n] = qu
+                G = np.zeros((ms + nr, nz))
+                G[:ms, :n] = JY[spd]
+                G[ms:, :n] = G_r
+                bu = np.full(nz + ms + nr, _BIG)
+                bl = np.full(nz + ms + nr, -_BIG)
                 if ns:
-                    G[2 * N + np.arange(nr), n + s_col] = 1.0
-                lg = np.concatenate([self._lb_speed - Y[:2 * N], -g_r])
-                ug = np.concatenate([self._ub_speed - Y[:2 * N], np.full(nr, _BIG)])
-                dz, it, msg = self._solve_daqp(H, q, G, lg, ug, lz, uz)
+                    H[np.arange(n, nz), np.arange(n, nz)] = self._slack_hess
+                    q[n:] = self._slack_lin[s_used]
+                    col = np.full(self._ns, -1)
+                    col[s_used] = np.arange(ns)
+                    rc = col[key]
+                    has = rc >= 0
+                    G[ms + np.flatnonzero(has), n + rc[has]] = 1.0
+                    bl[n:nz] = 0.0
+                bu[:n] = self._ubu - U
+                bl[:n] = self._lbu - U
+                bu[nz:nz + ms] = self._ub_speed[spd] - Y[spd]
+                bl[nz:nz + ms] = self._lb_speed[spd] - Y[spd]
+                bl[nz + ms:] = -g_r
+                sense = np.zeros(bu.size, dtype=np.int32)
+                x, _, flag, info = self._daqp.solve(H, q, G, bu, bl, sense)
+                it = int(info.get("iterations", 0))
+                msg = f"daqp exitflag {flag}" + (" (infeasible)" if flag == -1 else "")
+                dz = np.asarray(x) if flag >= 1 else None
             else:
-                K = nrm.shape[0]
-                G = np.zeros((self._m, nz))
-                G[:2 * N, :n] = JY[:2 * N]
-                rows = 2 * N + rn * K + rk
+                H[:n, :n] = Hu
+                q[:n] = qu
+                G[:m2, :n] = JY[:m2]
                 G[rows, :n] = G_r
-                if ns:
-                    G[rows, n + s_col] = 1.0
-                lg = np.full(self._m, -_BIG)
-                ug = np.full(self._m, _BIG)
-                lg[:2 * N] = self._lb_speed - Y[:2 * N]
-                ug[:2 * N] = self._ub_speed - Y[:2 * N]
+                lg[:m2] = self._lb_speed - Y[:m2]
+                ug[:m2] = self._ub_speed - Y[:m2]
                 lg[rows] = -g_r
+                lz[:n] = self._lbu - U
+                uz[:n] = self._ubu - U
                 dz, it, msg = self._solve_osqp(H, q, G, lg, ug, lz, uz)
             its += it
             if dz is None:
@@ -271,13 +314,9 @@ class RTIBackend:
         X = self._rollout(x0, U)
         # Slack actually needed by the returned plan: the largest violation per stage and kind.
         S = np.zeros((N, NS))
-        if nrm.shape[0]:
-            viol = np.maximum(0.0, c - np.einsum("kin,ni->kn", nrm, X[1:, :2]))   # (K, N)
-            viol[~live] = 0.0
-            for kind in (0, 1):
-                sel = self._kind[:nrm.shape[0]] == kind
-                if sel.any():
-                    S[:, kind] = viol[sel].max(axis=0)
+        if nr:
+            viol = np.maximum(0.0, c_r - nx_r * X[1 + rn, 0] - ny_r * X[1 + rn, 1])
+            np.maximum.at(S, (rn, self._kind[rk]), viol)
         elapsed = time.perf_counter() - t0
         return BackendSolution(X, U.reshape(N, NU), "solved", True, elapsed, its, msg, None, S)
 
