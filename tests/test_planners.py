@@ -201,3 +201,25 @@ def test_simulate_command_rejects_bad_input_with_status_2(tmp_path, capsys):
     assert main(["simulate", "--trials", "0", "--out", str(tmp_path)]) == 2
     assert main(["simulate", "--robot", "r2d2", "--out", str(tmp_path)]) == 2
     assert not (tmp_path / "trials.csv").exists()
+
+
+@pytest.mark.parametrize("dt", [0.05, 0.1, 0.2])
+def test_window_spans_window_time_but_each_command_stays_within_one_period(dt):
+    # The candidates are the speeds reachable within window_time, whatever the control
+    # rate; the command returned is the first step towards the chosen one (one period's limits).
+    assert DWAConfig().window_span(dt) == dt          # default: one control period
+    config = DWAConfig(window_time=0.2)
+    lo_v, hi_v, lo_w, hi_w = calc_dynamic_window(0.0, 0.0, LIMITS, config.window_span(dt))
+    assert hi_w == pytest.approx(LIMITS.max_alpha * 0.2) and lo_w == pytest.approx(-hi_w)
+    assert hi_v == pytest.approx(LIMITS.max_accel * 0.2)
+    assert config.window_span(0.5) == 0.5            # never narrower than one period
+    person = Person(1, [1.2, 0.05], [0.0, 0.0])    # just left of the path: turn right
+    robot = RobotState([0, 0], 0.0, [0, 0], [10, 0])
+    for v, w in [(0.0, 0.0), (0.4, 0.5), (0.7, -1.0)]:
+        obs = Observation(0.0, robot, v, w, (person,), (), np.zeros((0, 2, 2)), dt)
+        cmd, _ = dwa_control(obs, LIMITS, config)
+        assert abs(cmd.v - v) <= LIMITS.max_accel * dt + 1e-12
+        assert abs(cmd.w - w) <= LIMITS.max_alpha * dt + 1e-12
+        assert LIMITS.min_v <= cmd.v <= LIMITS.max_v
+    with pytest.raises(ValueError, match="window_time"):
+        DWAConfig(window_time=0.0)

@@ -14,7 +14,11 @@ before its disc touches a person's body (at the person's *current* position) or 
 
     v dt + v^2 / (2 a_max) <= dist(v, w)
 
-with ``dist(v, w)`` the arc length before the first contact. People are moving, so a velocity
+with ``dist(v, w)`` the arc length before the first contact and ``v`` the speed actually
+driven this period towards the candidate (:func:`first_step`; the candidate itself when the
+window spans one period). By default the window spans one control period; with
+``DWAConfig.window_time`` it spans a fixed time whatever the control rate.
+People are moving, so a velocity
 that the classic rule admits can still meet someone later; that is what the *predicted*
 check is for, and it is a preference, not admissibility: a candidate is **conflict-free** when
 along its ``predict_time`` rollout it keeps the social margin to every constant-velocity
@@ -47,7 +51,8 @@ from comet_opt.solvers.problem import wrap_angle
 
 from .base import Command, Observation, PlannerContext, RobotLimits
 
-__all__ = ["DWAConfig", "DWAPlanner", "calc_dynamic_window", "sample_window",
+__all__ = ["DWAConfig", "DWAPlanner", "calc_dynamic_window", "first_step",
+           "sample_window",
            "predict_trajectories", "predict_people", "calc_people_gaps", "calc_wall_gaps",
            "calc_to_goal_cost", "calc_progress", "calc_free_distance", "calc_admissible",
            "window_admissible", "dwa_control"]
@@ -75,6 +80,15 @@ class DWAConfig:
         Weight of ``1 / (gap + 0.1 m)`` for the smallest gap along the rollout.
     social_margin : float
         Gap (m) the robot prefers to keep to people beyond contact (0 = bodies may touch).
+    window_time : float or None
+        Duration (s) of the dynamic window, independent of the control period **[choice]**:
+        the candidates are the speeds reachable within ``max(window_time, dt)``
+        (:meth:`window_span`), while the command returned each control period is the first
+        step towards the chosen candidate, within that period's acceleration limits
+        (``v +- max_accel dt``, ``w +- max_alpha dt``). None (default): one control period,
+        as Fox et al. (1997). It is not the default because widening the window at 20 Hz
+        did not remove the stall in front of a standing group with SPEC's constants and
+        changed the ROS node's path past a low-cohesion pair (docs/evaluation.md).
     """
 
     predict_time: float = 2.0
@@ -86,11 +100,14 @@ class DWAConfig:
     speed_cost_gain: float = 0.3
     obstacle_cost_gain: float = 0.08
     social_margin: float = 0.25
+    window_time: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("predict_time", "sim_dt"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"dwa.{name}: must be > 0")
+        if self.window_time is not None and not self.window_time > 0:
+            raise ValueError("dwa.window_time: must be > 0 or None")
         for name in ("n_v", "n_w"):
             if int(getattr(self, name)) < 2:
                 raise ValueError(f"dwa.{name}: must be an integer >= 2")
@@ -98,6 +115,12 @@ class DWAConfig:
                      "obstacle_cost_gain", "social_margin"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"dwa.{name}: must be >= 0")
+
+    def window_span(self, dt: float) -> float:
+        """Duration (s) of the dynamic window at control period ``dt``:
+        ``max(window_time, dt)`` (never narrower than what one period can reach), ``dt``
+        when ``window_time`` is None."""
+        return dt if self.window_time is None else max(self.window_time, dt)
 
     @property
     def times(self) -> np.ndarray:
@@ -108,16 +131,30 @@ class DWAConfig:
 
 def calc_dynamic_window(v: float, w: float, limits: RobotLimits, dt: float
                         ) -> tuple[float, float, float, float]:
-    """Speeds reachable within one control period: ``(v_lo, v_hi, w_lo, w_hi)``.
+    """Speeds reachable within the time ``dt``: ``(v_lo, v_hi, w_lo, w_hi)``.
 
-    ``v`` (m/s) and ``w`` (rad/s) are the current speeds, ``dt`` (s) the control period; the
-    window is the intersection of the speed limits and ``v +- a_max dt``, ``w +- alpha_max dt``.
+    ``v`` (m/s) and ``w`` (rad/s) are the current speeds, ``dt`` (s) the window's duration
+    (:meth:`DWAConfig.window_span` for the candidates, the control period for the command
+    sent); the window is the intersection of the speed limits and ``v +- a_max dt``,
+    ``w +- alpha_max dt``.
     """
     v_lo = max(limits.min_v, v - limits.max_accel * dt)
     v_hi = min(limits.max_v, v + limits.max_accel * dt)
     w_lo = max(-limits.max_omega, w - limits.max_alpha * dt)
     w_hi = min(limits.max_omega, w + limits.max_alpha * dt)
     return v_lo, max(v_lo, v_hi), w_lo, max(w_lo, w_hi)
+
+
+def first_step(v_target: float, w_target: float, v: float, w: float, limits: RobotLimits,
+               dt: float) -> tuple[float, float]:
+    """The command for this control period towards the candidate ``(v_target, w_target)``.
+
+    The candidate clipped to the one-period window :func:`calc_dynamic_window` ``(v, w, dt)``,
+    so every command DWA returns is reachable within the period whatever
+    :attr:`DWAConfig.window_time` is (the identity when the candidate is already inside).
+    """
+    v_lo, v_hi, w_lo, w_hi = calc_dynamic_window(v, w, limits, dt)
+    return float(min(max(v_target, v_lo), v_hi)), float(min(max(w_target, w_lo), w_hi))
 
 
 def sample_window(window: tuple[float, float, float, float], n_v: int, n_w: int
@@ -254,11 +291,21 @@ def window_admissible(obs: Observation, limits: RobotLimits, config: DWAConfig |
     """
     config = DWAConfig() if config is None else config
     r = obs.robot
-    V, W = sample_window(calc_dynamic_window(obs.v, obs.w, limits, obs.dt), config.n_v,
+    V, W = sample_window(calc_dynamic_window(obs.v, obs.w, limits,
+                                             config.window_span(obs.dt)), config.n_v,
                          config.n_w)
     X, Y, _ = predict_trajectories(r.position[0], r.position[1], r.heading, V, W, config.times)
-    return bool(calc_admissible(V, calc_free_distance(V, config.times, _static_gaps(
-        X, Y, obs, limits, person_radius)), limits, obs.dt).any())
+    return bool(calc_admissible(_step_speeds(V, obs, limits), calc_free_distance(
+        V, config.times, _static_gaps(X, Y, obs, limits, person_radius)), limits,
+        obs.dt).any())
+
+
+def _step_speeds(V: np.ndarray, obs: Observation, limits: RobotLimits) -> np.ndarray:
+    """Speeds (m/s) the robot actually drives this period towards each candidate ``V``
+    (:func:`first_step`): admissibility brakes from these, not from the candidates (equal
+    when the window spans one period)."""
+    v_lo, v_hi, _, _ = calc_dynamic_window(obs.v, obs.w, limits, obs.dt)
+    return np.clip(V, v_lo, v_hi)
 
 
 def _static_gaps(X: np.ndarray, Y: np.ndarray, obs: Observation, limits: RobotLimits,
@@ -278,6 +325,9 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
                 relaxed_ids: frozenset[int] = frozenset(), speed_cap: float | None = None
                 ) -> tuple[Command, dict]:
     """One DWA step: the best admissible ``(v, w)`` of the dynamic window.
+
+    The window spans :meth:`DWAConfig.window_span` ``(obs.dt)``; the returned command is
+    :func:`first_step` towards the best candidate (within one period's acceleration limits).
 
     Parameters
     ----------
@@ -304,14 +354,14 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
         diagnostics (number of admissible candidates, best cost terms).
     """
     r = obs.robot
-    window = calc_dynamic_window(obs.v, obs.w, limits, obs.dt)
+    window = calc_dynamic_window(obs.v, obs.w, limits, config.window_span(obs.dt))
     if speed_cap is not None:
         cap = max(window[0], min(window[1], speed_cap))
         window = (window[0], cap, window[2], window[3])
     V, W = sample_window(window, config.n_v, config.n_w)
     times = config.times
     X, Y, TH = predict_trajectories(r.position[0], r.position[1], r.heading, V, W, times)
-    ok = calc_admissible(V, calc_free_distance(V, times, _static_gaps(
+    ok = calc_admissible(_step_speeds(V, obs, limits), calc_free_distance(V, times, _static_gaps(
         X, Y, obs, limits, person_radius)), limits, obs.dt)
     violation = np.zeros(V.shape)               # predicted social-margin violation (m)
     clearance = np.full(V.shape, np.inf)
@@ -339,7 +389,8 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
         # Nothing admissible (a freeze): people here do not stop for a halted robot, so take
         # the candidate whose worst gap is largest (an evasive move), and report the freeze.
         best = int(np.argmax(np.where(np.isfinite(clearance), clearance, 1e9) - 1e-3 * V))
-        return Command(float(V[best]), float(W[best]), admissible=False, mode="frozen"), info
+        v_cmd, w_cmd = first_step(V[best], W[best], obs.v, obs.w, limits, obs.dt)
+        return Command(v_cmd, w_cmd, admissible=False, mode="frozen"), info
     goal_cost = calc_to_goal_cost(X, Y, TH, r.goal, direction)
     progress = calc_progress(X, Y, r.position, r.goal, direction)
     progress_cost = 1.0 - progress / (limits.max_v * float(times[-1]))
@@ -358,7 +409,8 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
         mode = "evade"
         cost = np.where(ok, cost + 1e3 * violation, np.inf)
     best = int(np.argmin(cost))
-    return Command(float(V[best]), float(W[best]), mode=mode), info
+    v_cmd, w_cmd = first_step(V[best], W[best], obs.v, obs.w, limits, obs.dt)
+    return Command(v_cmd, w_cmd, mode=mode), info
 
 
 class DWAPlanner:
