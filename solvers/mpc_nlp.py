@@ -42,11 +42,13 @@ def _solver_options(name: str, ocp: OCP) -> tuple[str, dict]:
                        "error_on_fail": False}
         else:
             qp_opts = {"error_on_fail": False, "warm_start_primal": True,
-                       "osqp": {"verbose": False, "eps_abs": s.qp_eps, "eps_rel": s.qp_eps,
-                                "polish": s.qp_polish, "max_iter": 4000}}
+                       "osqp": {"verbose": False, "eps_abs": s.osqp_eps(True),
+                                "eps_rel": s.osqp_eps(True), "polish": s.qp_polish,
+                                "max_iter": s.osqp_max_iter(True)}}
+        sqp_iter = s.sqp_osqp_max_iter if qp == "osqp" else s.sqp_max_iter
         return "sqpmethod", {**common, "qpsol": qp, "qpsol_options": qp_opts,
                              "convexify_strategy": "eigen-clip",
-                             "max_iter": min(s.max_iter, s.sqp_max_iter),
+                             "max_iter": min(s.max_iter, sqp_iter),
                              "tol_pr": s.tol, "tol_du": s.tol, "print_header": False,
                              "print_iteration": False, "print_status": False}
     raise ValueError(f"backend: {name!r} is not an NLP backend ({', '.join(NLP_BACKENDS)})")
@@ -79,6 +81,8 @@ class NLPBackend:
 
     def _build(self, plugin: str, opts: dict) -> ca.Function:
         ocp, s, N, M, P = self.ocp, self.ocp.settings, self.ocp.N, self.ocp.M, self.ocp.P
+        w = s.weights
+        self._w = np.array([max(w.zone_slack, 1.0), max(w.person_slack, 1.0)])
         dual = s.formulation == "dual"
         soft = ocp.soft
         # Stage-N constraints go on F(X_{N-1}, U_{N-1}) when stage N has its own variables.
@@ -122,10 +126,12 @@ class NLPBackend:
             if late and k == N - 1:
                 stages.append((N, ocp.step(X[N - 1], U[N - 1])[:2]))
             for kk, p in stages:
-                sz, sp = (S[kk][0], S[kk][1]) if soft else (0, 0)
+                # The slack variables are the penalties sigma = w s (cost units): the bound
+                # sigma >= 0 then has a multiplier of order 1, not w (osqp, docs/mpc.md).
+                sz, sp = (S[kk][0] / self._w[0], S[kk][1] / self._w[1]) if soft else (0, 0)
                 if soft:
                     opti.subject_to(S[kk] >= 0)
-                    J += ocp.slack_cost(S[kk])
+                    J += ocp.slack_cost(ca.vertcat(sz, sp))
                 if P > 0:
                     opti.subject_to(ocp.person_g(p, PP[:, kk - 1]) + sp >= 0)
                 if not dual and M > 0:
@@ -173,7 +179,7 @@ class NLPBackend:
             args.append(np.asarray(problem.H_guess).T)
         if ocp.soft:
             S0 = np.zeros((ocp.N, NS)) if problem.S_guess is None else problem.S_guess
-            args.append(np.asarray(S0, dtype=float).T)
+            args.append((np.asarray(S0, dtype=float) * self._w).T)
         return args
 
     def solve(self, problem: StageProblem) -> BackendSolution:
@@ -192,15 +198,20 @@ class NLPBackend:
         U = np.asarray(out[1]).T
         dual = self.ocp.settings.formulation == "dual"
         Hs = np.asarray(out[2]).T if dual else None
-        Ss = np.asarray(out[-1]).T if self.ocp.soft else np.zeros((self.ocp.N, NS))
+        Ss = np.asarray(out[-1]).T / self._w if self.ocp.soft else np.zeros((self.ocp.N, NS))
         finite = bool(np.all(np.isfinite(X)) and np.all(np.isfinite(U)))
-        if not ok and finite and "too_small" in str(stats.get("return_status", "")).lower():
-            # sqpmethod stops when the step is below min_step_size: accept the point as
+        rs = str(stats.get("return_status", "")).lower()
+        inexact_stop = self.name == "sqpmethod-osqp" and status == "iteration_limit" and \
+            self.ocp.settings.sqp_accept_feasible
+        if not ok and finite and ("too_small" in rs or inexact_stop):
+            # sqpmethod stops when the step is below min_step_size, and with osqp's inexact
+            # multipliers it rarely passes its dual test (docs/mpc.md): accept the point as
             # "feasible" (not "optimal") when it satisfies every constraint to 1e-6.
             res_args = args[:4] + [X.T, U.T] + ([Hs.T] if dual else []) + \
-                ([Ss.T] if self.ocp.soft else [])
+                ([(Ss * self._w).T] if self.ocp.soft else [])
             viol = float(np.max(np.asarray(self._residual(*res_args)), initial=0.0))
-            if viol <= 1e-6:
+            tol = max(1e-6, 10.0 * self.ocp.settings.osqp_eps(True)) if inexact_stop else 1e-6
+            if viol <= tol:
                 status, ok = "feasible", True
         if ok and not finite:
             status, ok = "numerical_error", False

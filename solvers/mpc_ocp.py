@@ -154,8 +154,21 @@ class MPCSettings:
     sqp_max_iter : int
         SQP iteration limit of sqpmethod (each iteration solves one QP; warm-started MPC steps
         need 1-5; a cap keeps a bad step from running for seconds with osqp).
-    qp_eps : float
-        osqp ``eps_abs = eps_rel`` (for ``rti-osqp`` and ``sqpmethod-osqp``).
+    sqp_osqp_max_iter : int
+        SQP iteration limit of ``sqpmethod-osqp`` (default 3: a real-time SQP; osqp's inexact
+        multipliers keep sqpmethod's dual test from passing for many iterations while the
+        primal iterate no longer moves; docs/mpc.md).
+    sqp_accept_feasible : bool
+        ``sqpmethod-osqp`` only: an SQP stopped by its iteration limit at a point that
+        satisfies every constraint to ``max(1e-6, 10 eps)`` (osqp's ``eps``) is accepted with
+        status ``feasible`` (not ``optimal``).
+    qp_max_iter : int or None
+        osqp iteration limit per QP; ``None``: 10000 for ``rti-osqp`` (one QP per step),
+        1000 for ``sqpmethod-osqp`` (up to ``sqp_osqp_max_iter`` QPs per step).
+    qp_eps : float or None
+        osqp ``eps_abs = eps_rel``; ``None``: 1e-5 for ``rti-osqp``, 1e-4 for
+        ``sqpmethod-osqp`` (whose 3 SQP steps each refine the iterate; at 1e-5 its QPs ran to
+        the iteration limit and a quarter of the steps overran the 100 ms budget).
     qp_polish : bool
         osqp solution polishing.
     rti_iterations : int
@@ -210,7 +223,10 @@ class MPCSettings:
     tol: float = 1e-6
     max_iter: int = 100
     sqp_max_iter: int = 25
-    qp_eps: float = 1e-5
+    sqp_osqp_max_iter: int = 3
+    sqp_accept_feasible: bool = True
+    qp_max_iter: int | None = None
+    qp_eps: float | None = None
     qp_polish: bool = True
     rti_iterations: int = 1
     max_zones: int = 10
@@ -231,13 +247,16 @@ class MPCSettings:
 
     def __post_init__(self) -> None:
         for name, lo in (("N", 1), ("max_iter", 1), ("sqp_max_iter", 1), ("rti_iterations", 1),
+                         ("sqp_osqp_max_iter", 1),
                          ("max_zones", 0), ("max_vertices", 3), ("max_people", 0)):
             val = getattr(self, name)
             if isinstance(val, bool) or int(val) != val or val < lo:
                 raise ValueError(f"{name}: must be an integer >= {lo}, got {val!r}")
             object.__setattr__(self, name, int(val))
-        for name in ("dt", "tol", "qp_eps", "deviation_length"):
+        for name in ("dt", "tol", "deviation_length"):
             _check_number(self, name, positive=True)
+        if self.qp_eps is not None:
+            _check_number(self, "qp_eps", positive=True)
         for name in ("zone_margin", "goal_tolerance", "person_margin", "kick_speed"):
             _check_number(self, name, minimum=0.0)
         for name in ("person_radius", "slack_tolerance"):
@@ -245,8 +264,15 @@ class MPCSettings:
         if self.person_constraint not in PERSON_FORMS:
             raise ValueError(f"person_constraint: must be one of {PERSON_FORMS}, "
                              f"got {self.person_constraint!r}")
+        if not isinstance(self.sqp_accept_feasible, bool):
+            raise ValueError("sqp_accept_feasible: must be True or False")
         if not isinstance(self.soft_constraints, bool):
             raise ValueError("soft_constraints: must be True or False")
+        if self.qp_max_iter is not None:
+            q = self.qp_max_iter
+            if isinstance(q, bool) or int(q) != q or q < 1:
+                raise ValueError(f"qp_max_iter: must be an integer >= 1 or None, got {q!r}")
+            object.__setattr__(self, "qp_max_iter", int(q))
         for name in ("time_budget", "preferred_speed", "v_min"):
             if getattr(self, name) is not None:
                 _check_number(self, name, positive=name != "v_min")
@@ -259,6 +285,14 @@ class MPCSettings:
             raise ValueError(f"integrator: must be 'rk4' or 'exact', got {self.integrator!r}")
         if not isinstance(self.backend, str):
             raise ValueError("backend: must be a backend name")
+
+    def osqp_eps(self, sqp: bool) -> float:
+        """The osqp ``eps`` of ``sqpmethod-osqp`` (``sqp``) or ``rti-osqp``."""
+        return self.qp_eps if self.qp_eps is not None else (1e-4 if sqp else 1e-5)
+
+    def osqp_max_iter(self, sqp: bool) -> int:
+        """The osqp iteration limit of ``sqpmethod-osqp`` (``sqp``) or ``rti-osqp``."""
+        return self.qp_max_iter if self.qp_max_iter is not None else (1000 if sqp else 10000)
 
     @property
     def budget(self) -> float:

@@ -21,15 +21,17 @@ and people).
 
 Rows that no reachable position can violate (``n . p_0 - c > k dt max|v|`` at stage ``k``) are
 left out (daqp) or unbounded (osqp): they cannot be active at the rolled-out plan, and daqp's
-dense active-set cost grows with the rows. daqp also gets only the slacks of stages that have
-rows; osqp keeps one fixed pattern. daqp also leaves out speed rows whose bound no admissible
-acceleration sequence can reach (speeds are exactly linear in the accelerations), and gives a
-slack only to the (stage, kind) pairs that have a row closer than ``_AT_RISK = 0.1 m`` at the
-linearisation point; the other rows stay hard. ``dU = 0`` with those slacks is feasible, so
-the QP stays feasible; the difference from the fully soft QP is that a row satisfied by more
-than 0.1 m at the warm start cannot be given up in this step (stricter, not looser). The
-returned ``S`` is the violation of the returned plan (the slack it actually needs), per
-stage, for zones and for people.
+dense active-set cost grows with the rows. The slack variables are the penalties in cost units
+(``sigma = w s``: linear cost 1, row coefficient ``1 / w``), which keeps the multipliers of
+``sigma >= 0`` of order 1; with ``s`` itself (multipliers ~ ``w``) osqp's ADMM needed about
+five times the iterations. osqp keeps one fixed pattern. daqp also leaves out speed rows whose
+bound no admissible acceleration sequence can reach (speeds are exactly linear in the
+accelerations), and gives a slack only to the (stage, kind) pairs that have a row closer than
+``_AT_RISK = 0.1 m`` at the linearisation point; the other rows stay hard. ``dU = 0`` with
+those slacks is feasible, so the QP stays feasible; the difference from the fully soft QP is
+that a row satisfied by more than 0.1 m at the warm start cannot be given up in this step
+(stricter, not looser). The returned ``S`` is the violation of the returned plan (the slack it
+actually needs), per stage, for zones and for people.
 """
 
 from __future__ import annotations
@@ -109,8 +111,13 @@ class RTIBackend:
         n = NU * N
         self._n = n
         self._ns = NS * N if ocp.soft else 0
-        self._slack_lin = np.tile([w.zone_slack, w.person_slack], N)
-        self._slack_hess = 2.0 * w.slack_quadratic
+        # Slack variables in cost units, sigma = w s (module docstring): linear cost 1,
+        # Hessian 2 w_sq / w^2, row coefficient 1 / w.
+        wk = np.maximum([w.zone_slack, w.person_slack], 1.0)
+        self._slack_w = np.tile(wk, N)
+        self._slack_lin = np.ones(NS * N)
+        self._slack_hess = 2.0 * w.slack_quadratic / self._slack_w ** 2
+        self._slack_coef = 1.0 / self._slack_w
         # A stage-k position lies within k dt max|v| of the current one (RK4 steps are convex
         # combinations of speeds within the bounds): rows farther than that cannot be violated.
         self._reach = max(v_hi, -v_lo) * ocp.settings.dt * np.arange(1, N + 1) + 1e-6
@@ -165,8 +172,9 @@ class RTIBackend:
             Am = self._A_pat.copy()
             Am.data = Ax.copy()
             self._osqp = osqp.OSQP()
-            self._osqp.setup(Pm, q, Am, lo, hi, verbose=False, eps_abs=s.qp_eps,
-                             eps_rel=s.qp_eps, polishing=s.qp_polish, max_iter=10000,
+            self._osqp.setup(Pm, q, Am, lo, hi, verbose=False, eps_abs=s.osqp_eps(False),
+                             eps_rel=s.osqp_eps(False), polishing=s.qp_polish,
+                             max_iter=s.osqp_max_iter(False),
                              warm_starting=True)
         else:
             self._osqp.update(q=q, l=lo, u=hi, Px=Px, Ax=Ax)
@@ -233,7 +241,7 @@ class RTIBackend:
             G = np.zeros((self._m, nz))
             rows = m2 + rn * K + rk
             if self._ns:
-                G[rows, n + key] = 1.0
+                G[rows, n + key] = self._slack_coef[key]
             lg = np.full(self._m, -_BIG)
             ug = np.full(self._m, _BIG)
             lz = np.zeros(nz)
@@ -276,13 +284,13 @@ class RTIBackend:
                 bu = np.full(nz + ms + nr, _BIG)
                 bl = np.full(nz + ms + nr, -_BIG)
                 if ns:
-                    H[np.arange(n, nz), np.arange(n, nz)] = self._slack_hess
+                    H[np.arange(n, nz), np.arange(n, nz)] = self._slack_hess[s_used]
                     q[n:] = self._slack_lin[s_used]
                     col = np.full(self._ns, -1)
                     col[s_used] = np.arange(ns)
                     rc = col[key]
                     has = rc >= 0
-                    G[ms + np.flatnonzero(has), n + rc[has]] = 1.0
+                    G[ms + np.flatnonzero(has), n + rc[has]] = self._slack_coef[key[has]]
                     bl[n:nz] = 0.0
                 bu[:n] = self._ubu - U
                 bl[:n] = self._lbu - U

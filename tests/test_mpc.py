@@ -5,8 +5,10 @@ Per-backend tolerances on the first control ``(v, omega)`` against ipopt converg
 ``tol = 1e-10`` on the same problem (same half-spaces, same warm start), stated here and in
 ``docs/mpc.md``:
 
-* ipopt, fatrop, sqpmethod-qrqp at the default ``tol = 1e-6``: 1e-5;
-* sqpmethod-osqp (``qp_eps = 1e-5``, polished): 1e-4;
+* fatrop, sqpmethod-qrqp at the default ``tol = 1e-6``: 1e-5; ipopt at ``tol = 1e-6``: 3e-5
+  (its barrier keeps the slacks of the soft constraints at ~mu / w off zero);
+* sqpmethod-osqp (osqp ``eps = 1e-4``, polished, 3 SQP steps, status ``feasible``
+  accepted): 5e-4 (measured 1.4e-4);
 * rti-daqp / rti-osqp converged (``rti_iterations = 30``): 1e-5 / 1e-4;
 * rti-daqp / rti-osqp, one real-time iteration: **expected to differ**, up to 2e-2 from a cold
   start (one Gauss-Newton step); the benchmark reports the closed-loop figure.
@@ -181,7 +183,7 @@ def test_infeasible_brings_robot_to_smooth_stop(backend):
 
 
 # -- backend agreement -------------------------------------------------------------------------
-AGREE_TOL = {"ipopt": 3e-5, "fatrop": 1e-5, "sqpmethod-qrqp": 1e-5, "sqpmethod-osqp": 1e-4,
+AGREE_TOL = {"ipopt": 3e-5, "fatrop": 1e-5, "sqpmethod-qrqp": 1e-5, "sqpmethod-osqp": 5e-4,
              "rti-daqp": 1e-5, "rti-osqp": 1e-4}
 RTI_ONE_STEP_TOL = 2e-2
 
@@ -231,7 +233,10 @@ def test_backends_agree_on_first_control(backend, agreement_problem, ipopt_refer
     s = MPCSettings(backend=backend, time_budget=10.0, rti_iterations=30 if rti else 1,
                     person_constraint="halfspace")
     cmd = MPCController("turtlebot4", s).step(agreement_problem)
-    assert not cmd.fallback and cmd.status in ("optimal", "solved")
+    # sqpmethod-osqp stops after 3 SQP steps at a feasible point ("feasible", docs/mpc.md)
+    ok = ("optimal", "solved", "feasible") if backend == "sqpmethod-osqp" else \
+        ("optimal", "solved")
+    assert not cmd.fallback and cmd.status in ok
     assert cmd.constraints_met
     err = max(abs(cmd.v - ref.v), abs(cmd.omega - ref.omega))
     assert err <= AGREE_TOL[backend], f"{backend}: first control off by {err:.2e}"
@@ -394,7 +399,7 @@ def test_impossible_constraint_is_relaxed_and_reported(backend):
     cmd = ctrl.step(MPCObservation([0.0, 0.0, 0.0, 0.25, 0.4], [5.0, 0.0], dev, [zone]))
     assert not cmd.fallback and cmd.status == "relaxed" and not cmd.constraints_met
     assert cmd.extras["backend_status"] in ("optimal", "solved")
-    assert cmd.zone_slack > 2.0 and cmd.person_slack == 0.0
+    assert cmd.zone_slack > 2.0 and cmd.person_slack <= 1e-6
     assert cmd.extras["slack_stage"] == 1
     assert np.isfinite(cmd.v) and abs(cmd.v - 0.25) <= prof.max_accel * DT + EPS
 
