@@ -620,7 +620,10 @@ class MPCController:
         """Half-space rows for zones that move rigidly with ``vel`` (eq. 13): the guess
         ``p_k`` is taken into zone ``j``'s frame at stage ``k`` (``p_k - v_j k dt``), the
         half-space chosen there against the current zone and shifted back
-        (``c += n . v_j k dt``): the same rows as on the translated zones, without them."""
+        (``c += n . v_j k dt``): the same rows as on the translated zones, without them.
+        Zones that neither the robot (``N dt max|v|``) nor they themselves (``N dt |v_j|``)
+        can close the distance to within the horizon are left out: none of their rows could
+        be active."""
         s, N, M = self.settings, self.settings.N, self.settings.max_zones
         zp = np.zeros((N, M, 3))
         zp[..., 2] = -1.0
@@ -629,9 +632,13 @@ class MPCController:
             cand[allowed] = False
         chosen: list[int] = []
         if M > 0 and cand.any():
-            d0 = base.signed_distance(0, x0[None, :2])[0]
+            d0 = base.signed_distance(0, x0[None, :2])[0]      # a lower bound on distance
+            T = N * s.dt
+            reach = T * max(self.ocp.v_bounds[1], -self.ocp.v_bounds[0]) + s.zone_margin
+            cand &= d0 <= reach + T * np.hypot(vel[:, 0], vel[:, 1]) + 1e-6
             idx = np.flatnonzero(cand)
             chosen = idx[np.argsort(d0[idx], kind="stable")][:M].tolist()
+        if chosen:
             m = len(chosen)
             shift = (s.dt * np.arange(1, N + 1))[:, None, None] * vel[chosen][None]   # N,m,2
             n, c0 = select_halfspaces(X_guess[1:, None, :2] - shift, base.A[0, chosen],
@@ -669,7 +676,14 @@ class MPCController:
             else obs.people_radii
         R_all = self.profile.radius + rad + s.person_margin
         d0 = np.hypot(pos[:, 0] - x0[0], pos[:, 1] - x0[1]) - R_all
-        chosen = np.argsort(d0, kind="stable")[:P]
+        # people the robot and they cannot bring within reach over the horizon are left out
+        T = N * dt
+        reach = T * (max(self.ocp.v_bounds[1], -self.ocp.v_bounds[0]) +
+                     np.hypot(obs.people_velocities[:, 0], obs.people_velocities[:, 1]))
+        near = np.flatnonzero(d0 <= reach + 1e-6)
+        chosen = near[np.argsort(d0[near], kind="stable")][:P]
+        if chosen.size == 0:
+            return None, []
         nc = chosen.size
         R = R_all[chosen]
         t = dt * np.arange(1, N + 1)
@@ -780,7 +794,7 @@ class MPCController:
             U_guess = np.vstack([self._U[1:], np.zeros((1, NU))])
         else:
             U_guess = np.zeros((N, NU))
-        X_guess = np.vstack([x0[None], self._roll(x0, U_guess.T)[0].T])
+        X_guess = np.vstack([x0[None], self._roll(x0, U_guess.T, copy=False)[0].T])
         REF = reference_path(state, obs.goal, dev, s, prof)
         forecast = self._forecast(obs)
         ZP, H_guess, chosen = self._zone_parameters(forecast, X_guess, allowed, x0)

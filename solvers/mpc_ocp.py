@@ -491,9 +491,11 @@ class BufferedFunction:
                 raise ValueError(f"output {i} of {function.name()} must be dense")
             self._buf.set_res(i, memoryview(o))
 
-    def __call__(self, *args) -> list[np.ndarray]:
+    def __call__(self, *args, copy: bool = True) -> list[np.ndarray]:
+        """Evaluate; ``copy=False`` returns views of the buffers (overwritten by the next
+        call)."""
         for dst, a in zip(self._ins, args, strict=True):
             dst[:] = np.asarray(a, dtype=float).reshape(-1, order="F")
         self._trigger()
-        return [o.reshape(s, order="F").copy() for o, s in zip(self._outs, self._shapes,
-                                                               strict=True)]
+        outs = [o.reshape(s, order="F") for o, s in zip(self._outs, self._shapes, strict=True)]
+        return [o.copy() for o in outs] if copy else outs

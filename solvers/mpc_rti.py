@@ -253,7 +253,7 @@ class RTIBackend:
                 q[n:] = self._slack_lin
         diag_n = np.arange(n)
         for _ in range(ocp.settings.rti_iterations):
-            r, Jr, glin, Y, JY = self._lin(x0, U, problem.REF)
+            r, Jr, glin, Y, JY = self._lin(x0, U, problem.REF, copy=False)
             r = r.reshape(-1)
             Y = Y.reshape(-1)
             Hu = Jr.T @ Jr
