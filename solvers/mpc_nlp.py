@@ -159,10 +159,24 @@ class NLPBackend:
             ins.append(Ss)
             outs.append(Ss)
         # Constraint residual of a returned point, for statuses that are not a clean success.
-        self._residual = opti.to_function(
-            "res_" + self.name.replace("-", "_"), ins,
-            [ca.fmax(ca.fmax(opti.g - opti.ubg, opti.lbg - opti.g), 0)])
+        # (Opti.to_function would solve the NLP again from that point: a plain function of
+        # the decision vector and the parameters instead; the variables and parameters are
+        # slices of opti.x / opti.p, so constant selection matrices map the stage arrays in.)
+        viol = ca.fmax(ca.fmax(opti.g - opti.ubg, opti.lbg - opti.g), 0)
+        self._residual_fn = ca.Function("res_" + self.name.replace("-", "_"),
+                                        [opti.x, opti.p], [viol])
+        x_parts = ca.vertcat(*[ca.vec(o) for o in ins[4:]])
+        p_parts = ca.vertcat(*[ca.vec(o) for o in ins[:4]])
+        self._sel_x = np.asarray(ca.evalf(ca.jacobian(x_parts, opti.x)))
+        self._sel_p = np.asarray(ca.evalf(ca.jacobian(p_parts, opti.p)))
         return opti.to_function("mpc_" + self.name.replace("-", "_"), ins, outs)
+
+    def _residual(self, *args) -> np.ndarray:
+        """Constraint violations at the point ``args`` (the solver function's inputs)."""
+        vec = [np.asarray(a, dtype=float).reshape(-1, order="F") for a in args]
+        pv = self._sel_p.T @ np.concatenate(vec[:4])
+        xv = self._sel_x.T @ np.concatenate(vec[4:])
+        return np.asarray(self._residual_fn(xv, pv))
 
     def _args(self, problem: StageProblem) -> list:
         ocp = self.ocp
@@ -209,7 +223,12 @@ class NLPBackend:
             # "feasible" (not "optimal") when it satisfies every constraint to 1e-6.
             res_args = args[:4] + [X.T, U.T] + ([Hs.T] if dual else []) + \
                 ([(Ss * self._w).T] if self.ocp.soft else [])
-            viol = float(np.max(np.asarray(self._residual(*res_args)), initial=0.0))
+            try:
+                viol = float(np.max(np.asarray(self._residual(*res_args)), initial=0.0))
+            except RuntimeError:     # a non-finite residual: not accepted
+                viol = np.inf
+            if not np.isfinite(viol):
+                viol = np.inf
             tol = max(1e-6, 10.0 * self.ocp.settings.osqp_eps(True)) if inexact_stop else 1e-6
             if viol <= tol:
                 status, ok = "feasible", True

@@ -493,3 +493,18 @@ def test_observation_accepts_person_objects():
     with pytest.raises(ValueError, match="people_velocities"):
         MPCObservation([0, 0, 0, 0, 0], [1, 0], people=[[1.0, 2.0]],
                        people_velocities=[[0.0, 0.0], [1.0, 1.0]])
+
+
+def test_nlp_residual_is_evaluated_at_the_given_point(agreement_problem):
+    # The "feasible" acceptance checks the returned point itself (not a re-solve from it).
+    ctrl = MPCController("turtlebot4", MPCSettings(backend="ipopt", time_budget=10.0))
+    ctrl.step(agreement_problem)
+    be, pb = ctrl.backend, ctrl.last_problem
+    sol = be.solve(pb)
+    args = be._args(pb)
+    point = args[:4] + [sol.X.T, sol.U.T, (sol.S * be._w).T]
+    assert float(np.max(be._residual(*point))) <= 1e-6
+    X = sol.X.copy()
+    X[5, 0] += 0.1                       # breaks the dynamics at stage 5 by 0.1 m
+    point[4] = X.T
+    assert float(np.max(be._residual(*point))) == pytest.approx(0.1, abs=1e-6)
