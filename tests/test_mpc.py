@@ -207,9 +207,10 @@ def ipopt_reference(agreement_problem):
     out = {}
     for form, people in (("halfspace", "halfspace"), ("dual", "exact"),
                          ("halfspace", "exact")):
+        # the problem has two people: two person slots keep the compile short
         ref = MPCController("turtlebot4", MPCSettings(backend="ipopt", tol=1e-10, max_iter=500,
                                                       formulation=form, time_budget=10.0,
-                                                      person_constraint=people))
+                                                      person_constraint=people, max_people=2))
         cmd = ref.step(agreement_problem)
         assert cmd.status == "optimal" and cmd.slack == 0.0
         out[form, people] = cmd
@@ -231,7 +232,7 @@ def test_backends_agree_on_first_control(backend, agreement_problem, ipopt_refer
     ref = ipopt_reference["halfspace", "halfspace"]
     rti = backend.startswith("rti")
     s = MPCSettings(backend=backend, time_budget=10.0, rti_iterations=30 if rti else 1,
-                    person_constraint="halfspace")
+                    person_constraint="halfspace", max_people=2)
     cmd = MPCController("turtlebot4", s).step(agreement_problem)
     # sqpmethod-osqp stops after 3 SQP steps at a feasible point ("feasible", docs/mpc.md)
     ok = ("optimal", "solved", "feasible") if backend == "sqpmethod-osqp" else \
@@ -242,7 +243,8 @@ def test_backends_agree_on_first_control(backend, agreement_problem, ipopt_refer
     assert err <= AGREE_TOL[backend], f"{backend}: first control off by {err:.2e}"
     if rti:  # one real-time iteration: differs by design, bounded
         one = MPCController("turtlebot4", MPCSettings(backend=backend, time_budget=10.0,
-                                                      person_constraint="halfspace"))
+                                                      person_constraint="halfspace",
+                                                      max_people=2))
         c1 = one.step(agreement_problem)
         err1 = max(abs(c1.v - ref.v), abs(c1.omega - ref.omega))
         assert err1 <= RTI_ONE_STEP_TOL
@@ -252,8 +254,8 @@ def test_backends_agree_on_first_control(backend, agreement_problem, ipopt_refer
 def test_exact_person_constraint_agrees(backend, agreement_problem, ipopt_reference):
     # person_constraint "auto" is "exact" for the NLP backends
     ref = ipopt_reference["halfspace", "exact"]
-    cmd = MPCController("turtlebot4", MPCSettings(backend=backend, time_budget=10.0)).step(
-        agreement_problem)
+    cmd = MPCController("turtlebot4", MPCSettings(backend=backend, time_budget=10.0,
+                                                  max_people=2)).step(agreement_problem)
     assert cmd.status == "optimal"
     assert max(abs(cmd.v - ref.v), abs(cmd.omega - ref.omega)) <= 1e-5
     d = np.hypot(*(cmd.trajectory[1:, :2] - [0.6, 0.55]).T) - (0.1715 + 0.35)
@@ -264,7 +266,7 @@ def test_exact_person_constraint_agrees(backend, agreement_problem, ipopt_refere
 def test_dual_formulation_agrees_and_keeps_out(backend, agreement_problem, ipopt_reference):
     ref = ipopt_reference["dual", "exact"]
     ctrl = MPCController("turtlebot4", MPCSettings(backend=backend, formulation="dual",
-                                                   time_budget=10.0))
+                                                   time_budget=10.0, max_people=2))
     cmd = ctrl.step(agreement_problem)
     assert cmd.status == "optimal"
     assert max(abs(cmd.v - ref.v), abs(cmd.omega - ref.omega)) <= 1e-5
