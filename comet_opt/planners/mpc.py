@@ -3,16 +3,17 @@
 Each step the adapter computes CoMet's deviation exactly as DWA + CoMet does
 (:func:`~comet_opt.planners.deviation.comet_scene_problem`, with the same ``max_deviation``
 choice), and hands the :class:`~comet_opt.solvers.mpc.MPCController` the deviation result,
-the group PFZs (moving with their groups' mean velocities, eq. 13) and, because the MPC avoids
-zones rather than people and a PFZ is where a group will be after ``t_h``, one zone per person
-within ``near`` metres at their current position (inflated by robot + person radius, i.e.
-contact), moving with that person's velocity. In ``fallback`` mode the MPC may enter the
-chosen group's zone (its own rule). ``admissible`` is the freeze test every planner of the
-simulation shares (:func:`comet_opt.planners.dwa.window_admissible`: some command of the
-dynamic window still lets the robot brake to rest before touching a body or a wall); a
-braking fallback of the controller is reported as mode ``brake`` and counts as a freeze only
-through SPEC §7's second criterion (stopped for 1 s or more). The controller's time budget is
-set to 1 s so that results do not depend on the machine's speed (determinism of the sweep).
+the group PFZs (moving with their groups' mean velocities, eq. 13) and, because a PFZ is where
+a group will be after ``t_h``, every person within ``near`` metres as a body to keep clear of
+(the MPC's per-person constraint: robot radius + person radius + margin from each predicted
+position, at every stage and in every mode). In ``fallback`` mode the MPC may enter the chosen
+group's zone (its own rule); the people inside it stay obstacles. ``admissible`` is the
+freeze test every planner of the simulation shares
+(:func:`comet_opt.planners.dwa.window_admissible`: some command of the dynamic window still
+lets the robot brake to rest before touching a body or a wall); a braking fallback of the
+controller is reported as mode ``brake`` and counts as a freeze only through SPEC §7's second
+criterion (stopped for 1 s or more). The controller's time budget is set to 1 s so that
+results do not depend on the machine's speed (determinism of the sweep).
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ import math
 
 import numpy as np
 
-from comet_opt.freezing_zone import inflate
 from comet_opt.models.profiles import RobotProfile
 from comet_opt.params import CometParams
 
@@ -48,7 +48,7 @@ class MPCCometPlanner:
     grouping : {"oracle", "perceived"}
     max_deviation : float or None
     near : float
-        People within this distance (m) who are not in a PFZ are avoided as their own zones.
+        People within this distance (m) are given to the MPC as bodies to keep clear of.
     """
 
     def __init__(self, limits: RobotLimits, params: CometParams | None = None,
@@ -90,14 +90,12 @@ class MPCCometPlanner:
         n = len(problem.zones) - (2 if self.max_deviation is not None and problem.zones else 0)
         zones = list(problem.zones[:n])
         vel = [np.asarray(v, float) for v in velocities[:n]]
-        for p in obs.people:          # bodies now (PFZs are where groups will be in t_h)
-            if float(np.hypot(*(p.position - obs.robot.position))) <= self.near:
-                zones.append(inflate(p.position, self.params, None))
-                vel.append(p.velocity)
+        near = [p for p in obs.people          # bodies now (PFZs are where groups will be)
+                if float(np.hypot(*(p.position - obs.robot.position))) <= self.near]
         state = [obs.robot.position[0], obs.robot.position[1], obs.robot.heading, obs.v, obs.w]
         cmd = self.controller.step(MPCObservation(
             state, obs.robot.goal, res, zones,
-            np.asarray(vel, float).reshape(-1, 2) if zones else None))
+            np.asarray(vel, float).reshape(-1, 2) if zones else None, people=near))
         admissible = window_admissible(obs, self.limits)     # the shared freeze test
         mode = "frozen" if not admissible else ("brake" if cmd.fallback else res.mode)
         phi = 0.0 if res.phi is None or res.mode == "free" else float(res.phi)
