@@ -78,6 +78,7 @@ import numpy as np
 from comet_opt.models.pedestrians import ZoneForecast
 from comet_opt.models.profiles import RobotProfile, get_profile
 from comet_opt.models.unicycle import Unicycle
+from comet_opt.types import as_vector
 
 from .mpc_nlp import NLP_BACKENDS, NLPBackend
 from .mpc_ocp import (
@@ -161,15 +162,8 @@ def make_backend(name: str, profile: RobotProfile, settings: MPCSettings):
 
 
 def _vec(value, n: int, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected {n} numbers") from exc
-    if arr.shape != (n,):
-        raise ValueError(f"{name}: expected {n} numbers, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: values must be finite")
-    return arr
+    """A finite float vector of length ``n`` (a writable copy; errors name ``name``)."""
+    return as_vector(value, n, name).copy()
 
 
 @dataclass
