@@ -8,11 +8,13 @@ constant can be overridden explicitly.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-__all__ = ["CometParams", "ParamsError", "CONSTRAINT_MODES", "GROUP_RULES"]
+__all__ = ["CometParams", "ParamsError", "CONSTRAINT_MODES", "GROUP_RULES",
+           "require_positive"]
 
 CONSTRAINT_MODES = ("endpoint", "path")
 #: Names of the group rules (SPEC §2); ``paper`` is eqs. 5-6 exactly.
@@ -21,6 +23,18 @@ GROUP_RULES = ("paper", "heading", "persistent")
 
 class ParamsError(ValueError):
     """A parameter is missing, of the wrong type or out of range; the message names it."""
+
+
+def require_positive(settings: Any, names: tuple[str, ...], where: str) -> None:
+    """Raise :class:`ParamsError` naming ``where.name`` unless each field is finite and > 0.
+
+    The one check behind the settings dataclasses (filters, simulator, robot limits).
+    """
+    for name in names:
+        value = getattr(settings, name)
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or \
+                not (math.isfinite(value) and value > 0):
+            raise ParamsError(f"{where}.{name}: must be a finite number > 0, got {value!r}")
 
 
 @dataclass(frozen=True)

@@ -10,12 +10,13 @@ values"). NOTES: filterpy 2.0's ``update`` must get ``z`` as a ``(2, 1)`` column
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
+
+from comet_opt.params import require_positive
 
 __all__ = ["WalkingFilterSettings", "WalkingVectorFilter", "WalkingVectors"]
 
@@ -30,10 +31,7 @@ class WalkingFilterSettings:
     max_gap: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("q", "sigma_z", "sigma_v0", "max_gap"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"walking_filter.{name}: must be > 0, got {v!r}")
+        require_positive(self, ("q", "sigma_z", "sigma_v0", "max_gap"), "walking_filter")
 
 
 class WalkingVectorFilter:

@@ -14,7 +14,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from comet_opt.params import CometParams
+from comet_opt.params import CometParams, require_positive
 from comet_opt.types import Person, RobotState
 
 __all__ = ["Command", "KnownGroup", "Observation", "Planner", "PlannerContext", "RobotLimits"]
@@ -61,10 +61,8 @@ class RobotLimits:
     min_v: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("max_v", "max_omega", "max_accel", "max_alpha", "radius"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"limits.{name}: must be a finite number > 0, got {value!r}")
+        require_positive(self, ("max_v", "max_omega", "max_accel", "max_alpha", "radius"),
+                         "limits")
         if not (np.isfinite(self.min_v) and 0 <= self.min_v < self.max_v):
             raise ValueError("limits.min_v: must be in [0, max_v)")
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from comet_opt.models.unicycle import Unicycle
+from comet_opt.params import require_positive
 from comet_opt.planners.base import Command, KnownGroup, Observation, Planner, RobotLimits
 from comet_opt.types import Person, RobotState
 
@@ -46,10 +47,7 @@ class SimConfig:
     goal_tolerance: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("dt", "sensor_range", "person_radius", "goal_tolerance"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"sim.{name}: must be a finite number > 0, got {value!r}")
+        require_positive(self, ("dt", "sensor_range", "person_radius", "goal_tolerance"), "sim")
 
 
 @dataclass
