@@ -149,6 +149,24 @@ def _phi_of(problem: DeviationProblem, p: np.ndarray) -> float:
     return wrap_angle(math.atan2(d[1], d[0]) - problem.heading)
 
 
+def _tie_break(problem: DeviationProblem, stage: Stage, phi: float) -> float:
+    """SPEC §6 ties: the mirror of ``phi`` about the goal direction has the same objective;
+    when it is admissible too, keep the smaller ``|phi|``, then ``phi > 0``."""
+    g = problem.goal_phi
+    if g is None:
+        return phi
+    mirror = wrap_angle(2.0 * g - phi)
+    if abs(wrap_angle(mirror - phi)) <= 1e-9:
+        return phi
+    # admissible at least as well as the answer itself (local solvers stop ~1e-7 m inside)
+    tol = max(1e-9 * problem.scale, stage_violation(problem, stage, problem.point(phi)))
+    if stage_violation(problem, stage, problem.point(mirror)) > tol:
+        return phi
+    if (round(abs(mirror), 9), mirror <= 0) < (round(abs(phi), 9), phi <= 0):
+        return mirror
+    return phi
+
+
 def run_stages(problem: DeviationProblem, solver: str,
                solve_stage: Callable[[Stage], StageOutcome], *, on_circle: bool = True,
                extras: dict[str, Any] | None = None) -> DeviationResult:
@@ -201,6 +219,8 @@ def run_stages(problem: DeviationProblem, solver: str,
                                                    "iteration_limit"):
             p = np.asarray(out.point, dtype=float)
             phi = _phi_of(problem, p)
+            if on_circle:
+                phi = _tie_break(problem, stage, phi)
             target = problem.point(phi) if on_circle else p
             status = out.status if (proven or out.status != "optimal") else "feasible"
             info.update(out.extras)

@@ -166,3 +166,16 @@ def test_deviation_cli_uses_any_solver(tmp_path, capsys):
         assert out["solver"]["name"] == solver
         if solver != "qp-daqp":
             assert out["objective"] == pytest.approx(exact["objective"], abs=1e-6)
+
+
+@pytest.mark.parametrize("solver", CIRCLE)
+@pytest.mark.parametrize("constraint", ["endpoint", "path"])
+def test_programs_apply_the_spec_tie_break(solver, constraint):
+    """A wall symmetric about the goal direction: +phi and -phi are equally good, and SPEC §6
+    asks for the smaller |phi|, then phi > 0."""
+    wall = [[0.6, -0.5], [1.5, -0.5], [1.5, 0.5], [0.6, 0.5]]
+    p = DeviationProblem.build([0, 0], [1, 0], [10, 0], 1.0, [wall], constraint=constraint)
+    exact = solve_deviation(p, "exact")
+    r = solve_deviation(p, solver)
+    assert exact.mode == r.mode == "avoid" and exact.phi > 0
+    assert r.phi == pytest.approx(exact.phi, abs=1e-5)
