@@ -372,7 +372,10 @@ def verify(problem: DeviationProblem, result: DeviationResult, tol: float = 1e-6
     checked against the objective at both ends of every free interval (and at the goal
     direction when it is free), where the free intervals come from the closed-form cuts and are
     themselves confirmed with shapely at their ends and midpoints; ``probes`` equally spaced
-    angles add a brute-force check. ``tol`` is in metres (objective and geometry).
+    angles add a brute-force check. ``tol`` is in metres (objective and geometry); zones are
+    shrunk by ``tol`` for the admissibility of an answer and grown by it where the check asks
+    whether a stage is really empty, so ``tol`` must stay well below the thinnest zone's width
+    (with ``tol`` near that width a correct fallback or infeasible answer can be refuted).
     """
     checks: dict[str, bool] = {}
     msgs: list[str] = []
