@@ -172,16 +172,21 @@ def _people_along(world: World) -> tuple[np.ndarray, np.ndarray]:
     return H, people
 
 
+def _drive_to_goal(world: World) -> tuple[np.ndarray, np.ndarray]:
+    """Send the goal, require arrival within limits; the robot's and people's tracks."""
+    world.send_goal()
+    assert world.spin_until(lambda: world.node._goal is None, sim_timeout=45.0), \
+        "the robot did not reach the goal"
+    assert _at_goal(world)
+    _assert_within_limits(world.commands())
+    return _people_along(world)
+
+
 @pytest.mark.parametrize("cmd_type", ["TwistStamped", "Twist"])
 def test_goes_around_a_high_cohesion_group(ctx, cmd_type):
     world = World(ctx, "high_cohesion", cmd_type, SCENE_PARAMS)
     try:
-        world.send_goal()
-        assert world.spin_until(lambda: world.node._goal is None, sim_timeout=45.0), \
-            "the robot did not reach the goal"
-        assert _at_goal(world)
-        _assert_within_limits(world.commands())
-        H, people = _people_along(world)
+        H, people = _drive_to_goal(world)
         group = MultiPoint([tuple(p) for p in world.sc.positions]).convex_hull
         contact = PROFILE.radius + 0.3
         assert all(group.distance(Point(x, y)) > PROFILE.radius for _, x, y, _ in H)
@@ -197,12 +202,7 @@ def test_goes_around_a_high_cohesion_group(ctx, cmd_type):
 def test_goes_through_a_low_cohesion_group(ctx, cmd_type):
     world = World(ctx, "low_cohesion", cmd_type, SCENE_PARAMS)
     try:
-        world.send_goal()
-        assert world.spin_until(lambda: world.node._goal is None, sim_timeout=45.0), \
-            "the robot did not reach the goal"
-        assert _at_goal(world)
-        _assert_within_limits(world.commands())
-        H, people = _people_along(world)
+        H, people = _drive_to_goal(world)
         low = world.sc.groups["low"]
         # where the robot passes the pair, it is between the two members
         gap = people[:, low, :]                            # (T, 2, 2)

@@ -51,6 +51,18 @@ COLORS = {"dwa": "tab:red", "dwa-frozone": "tab:blue", "dwa-comet": "tab:green",
           "mpc-comet": "tab:purple"}
 
 
+
+def _save_figure(fig, path) -> Path:
+    """Lay out, write (creating the folder) and close a figure; returns the path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` to a temporary file beside ``path`` and rename it into place."""
     path = Path(path)
@@ -215,12 +227,7 @@ def plot_metrics(rows: Sequence[Mapping[str, Any]], planners: Sequence[str],
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"{scenario}: mean and 95 % CI per crowd size (x--: the paper's Table III)")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 def _draw_scene(ax, trajectories, upto: int | None = None) -> None:
@@ -265,12 +272,7 @@ def plot_trajectories(trajectories: Sequence, path: str | os.PathLike, title: st
     ax.set_ylim(lo[1], hi[1])
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title(title or f"{sc.name}, {sc.peds} peds, seed {sc.seed}")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 def write_animation(trajectories: Sequence, path: str | os.PathLike, every: int = 2,
