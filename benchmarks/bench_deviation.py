@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from comet_opt import CometParams
-from comet_opt.freezing_zone import inflate
+from comet_opt.method.freezing_zone import inflate
 from comet_opt.solvers import DeviationProblem
 from comet_opt.solvers.batched import pack_batch, solve_batch
 from comet_opt.solvers.exact import blocked_mask, solve

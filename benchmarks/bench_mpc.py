@@ -30,6 +30,7 @@ import time
 
 import numpy as np
 
+from comet_opt.core.problem import DeviationProblem, Zone
 from comet_opt.models import Unicycle, get_profile
 from comet_opt.solvers.exact import solve as exact_solve
 from comet_opt.solvers.mpc import (
@@ -39,7 +40,6 @@ from comet_opt.solvers.mpc import (
     available_backends,
     make_backend,
 )
-from comet_opt.solvers.problem import DeviationProblem, Zone
 
 DT = 0.1
 

@@ -15,8 +15,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from comet_opt.bench.agreement import cross_check, random_cases
 from comet_opt.solvers import available_solvers
-from comet_opt.verification import cross_check, random_cases
 
 
 def main() -> None:

@@ -15,15 +15,15 @@ import json
 import statistics
 import time
 
+from comet_opt.core.params import CometParams
+from comet_opt.core.planning import Observation
+from comet_opt.core.types import Person, RobotState
 from comet_opt.evaluation.trials import EvalConfig, TrialSpec, run_trial_spec
 from comet_opt.models.profiles import get_profile
-from comet_opt.params import CometParams
-from comet_opt.planners import PlannerContext, RobotLimits, make_planner
-from comet_opt.planners.base import Observation
+from comet_opt.planners import PlannerContext, make_planner
 from comet_opt.planners.dwa import DWAConfig, dwa_control
 from comet_opt.simulation import corridor, scenario_groups
 from comet_opt.simulation.crowd import linear_state
-from comet_opt.types import Person, RobotState
 
 
 def _observation(peds: int) -> Observation:
@@ -32,7 +32,7 @@ def _observation(peds: int) -> Observation:
     people = tuple(Person(int(i), P[k], V[k]) for k, i in enumerate(sc.crowd.ids)
                    if abs(P[k, 0] - 4.0) < 7.0)
     robot = RobotState([4.0, 0.0], 0.0, [0.6, 0.0], sc.goal)
-    return Observation(5.0, robot, 0.6, 0.0, people, scenario_groups(sc), sc.walls, 0.2)
+    return Observation.of(5.0, robot, 0.0, people, scenario_groups(sc), sc.walls, 0.2)
 
 
 def _median_us(fn, reps: int) -> float:
@@ -50,7 +50,7 @@ def main() -> None:
     ap.add_argument("--long", action="store_true")
     args = ap.parse_args()
     reps = 300 if args.long else 60
-    limits = RobotLimits.from_profile(get_profile("turtlebot2"))
+    limits = get_profile("turtlebot2")
     ctx = PlannerContext(limits, 0.2, CometParams(t_h=3.0, constraint="path"))
     rows = []
     for peds in ((10, 30, 50) if not args.long else (10, 20, 30, 40, 50)):

@@ -8,9 +8,10 @@ import json
 import pkgutil
 import sys
 
+from comet_opt.core.problem import CometOptError
+
 from . import commands
 from .commands import UsageError
-from .solvers.problem import CometOptError
 
 __all__ = ["main", "build_parser", "UsageError"]
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .types import Person
+from comet_opt.core.types import Person
 
 __all__ = [
     "DatasetError",
@@ -109,7 +109,7 @@ class Trajectories:
         return int(self.frames.size)
 
     def people(self, k: int) -> list[Person]:
-        """The people of the ``k``-th annotated frame as :class:`~comet_opt.types.Person`."""
+        """The people of the ``k``-th annotated frame as :class:`~comet_opt.core.types.Person`."""
         a, b = int(self._bounds[k]), int(self._bounds[k + 1])
         return [Person(int(self.pid[r]), self.position[r], self.velocity[r]) for r in range(a, b)]
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .planner import ScenePlan
+from comet_opt.method.scene import ScenePlan
 
 __all__ = ["LEVEL_COLOURS", "plot_scene", "draw_scene"]
 

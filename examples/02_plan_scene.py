@@ -7,7 +7,8 @@ import math
 import sys
 
 from comet_opt import CometParams, Face, Person, RobotState
-from comet_opt.planner import check_proposition1, plan
+from comet_opt.method.proposition1 import check_proposition1
+from comet_opt.method.scene import plan
 from comet_opt.plot import plot_scene
 
 robot = RobotState(position=[0, 0], heading=0.0, velocity=[1.0, 0.0], goal=[10, 0])

@@ -5,8 +5,8 @@
 
 import math
 
-from comet_opt.planner import plan
-from comet_opt.scenes import example_scene
+from comet_opt.method.examples import example_scene
+from comet_opt.method.scene import plan
 from comet_opt.solvers import available_solvers, solve_deviation, solver_info
 from comet_opt.solvers.exact import verify
 

@@ -13,9 +13,9 @@ import math
 import numpy as np
 
 from comet_opt import CometParams, Face, Person, RobotState
+from comet_opt.method.scene import plan
 from comet_opt.models import get_profile
 from comet_opt.models.unicycle import Unicycle
-from comet_opt.planner import plan
 from comet_opt.solvers.mpc import MPCController, MPCObservation, MPCSettings
 
 profile = get_profile("turtlebot4")

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from comet_opt import CometParams, Group
-from comet_opt.cohesion import group_cohesion
 from comet_opt.datasets import read_groups, read_obsmat
+from comet_opt.method.cohesion import group_cohesion
 
 SEQUENCES = {"ETH": "eth/seq_eth", "Hotel": "eth/seq_hotel", "zara01": "ucy/zara01"}
 

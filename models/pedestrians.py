@@ -10,9 +10,9 @@ predicted freezing zone of a group is the zone of eq. 14 built from the members'
   velocity, so the hull may change shape from stage to stage.
 
 ``lead_time`` defaults to ``params.t_h``: the stage-0 zones are then exactly the planner's PFZs
-(:func:`comet_opt.freezing_zone.group_zone`), in the same order, so a ``DeviationResult.zone``
-index names the same zone at every stage. ``lead_time=0`` gives the zones the people occupy
-at ``t_k`` themselves. Inflation follows SPEC §5.
+(:func:`comet_opt.method.freezing_zone.group_zone`), in the same order, so a
+``DeviationResult.zone`` index names the same zone at every stage. ``lead_time=0`` gives the
+zones the people occupy at ``t_k`` themselves. Inflation follows SPEC §5.
 
 :class:`ZoneForecast` packs zones per stage into padded arrays (half-spaces ``A z <= b`` and
 edges) for the vectorised geometry of the MPC; :meth:`ZoneForecast.translating` builds one from
@@ -26,10 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from comet_opt.freezing_zone import inflate
-from comet_opt.params import CometParams
-from comet_opt.solvers.problem import Zone
-from comet_opt.types import Group, Person
+from comet_opt.core.params import CometParams
+from comet_opt.core.problem import Zone
+from comet_opt.core.types import Group, Person
+from comet_opt.method.freezing_zone import inflate
 
 __all__ = ["predict_positions", "predict_zones", "ZoneForecast", "METHODS"]
 

@@ -17,7 +17,7 @@ import importlib.util
 from collections.abc import Callable
 from typing import NamedTuple
 
-from .problem import (
+from comet_opt.core.problem import (
     CometOptError,
     DeviationProblem,
     DeviationResult,
@@ -69,7 +69,7 @@ _REGISTRY: dict[str, SolverInfo] = {
        for b, mod in (("daqp", "daqp"), ("quadprog", "quadprog"), ("osqp", "osqp"),
                       ("clarabel", "clarabel"), ("piqp", "piqp"), ("proxqp", "proxsuite"),
                       ("highs", "highspy"))},
-    "qp-osqp-direct": SolverInfo("comet_opt.solvers.qp_osqp_", "solve_osqp_direct", None,
+    "qp-osqp-direct": SolverInfo("comet_opt.solvers.qp_osqp_direct", "solve_osqp_direct", None,
                                  "program", ("osqp",),
                                  "half-space QP variant (osqp set up once, then updated)"),
 }

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .problem import DeviationProblem, DeviationResult
+from comet_opt.core.problem import DeviationProblem, DeviationResult
 
 __all__ = ["MODE_NAMES", "PackedBatch", "BatchResult", "pack_batch", "solve_batch",
            "solve_many", "solve"]

@@ -22,8 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from comet_opt.core.problem import DeviationProblem, DeviationResult
+
 from .batched import MODE_NAMES, BatchResult, PackedBatch, pack_batch
-from .problem import DeviationProblem, DeviationResult
 
 __all__ = ["default_device", "solve_batch_torch", "solve_many_torch", "solve",
            "compare_with_numpy", "Agreement"]

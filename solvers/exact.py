@@ -26,7 +26,7 @@ from functools import cached_property
 import numpy as np
 import shapely
 
-from .problem import DeviationProblem, DeviationResult, wrap_angle
+from comet_opt.core.problem import DeviationProblem, DeviationResult, wrap_angle
 
 __all__ = ["solve", "Certificate", "Verification", "verify", "blocked_mask", "inside_mask",
            "cut_angles", "PackedZones"]

@@ -33,7 +33,7 @@ Selection of the options (recorded in ``extras["selection"]`` as ``{zone: option
 The complete selections give the variant's optimum (``status == "optimal"`` for the variant)
 and prove a stage infeasible when every QP is infeasible. With ``disk="outer"`` the variant
 relaxes the paper's problem stage by stage, so its objective never exceeds the exact one in the
-same mode and zone; the cross-check (:mod:`comet_opt.verification`) compares it that way.
+same mode and zone; the cross-check (:mod:`comet_opt.bench.agreement`) compares it that way.
 ``extras["interior"]`` is True when the target lies strictly inside the circle (slowing down),
 ``extras["speed_scale"] = |p - c| / r``. Modes keep SPEC §6's order and names: ``free`` (the
 current trajectory enters no zone), ``avoid`` (a target in the disk outside every zone),
@@ -59,7 +59,8 @@ from typing import Any, Protocol
 import numpy as np
 import qpsolvers
 
-from .problem import DeviationProblem, DeviationResult, ProblemError
+from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError
+
 from .programs import Stage, StageOutcome, run_stages, zone_violation
 
 __all__ = ["QP_BACKENDS", "BACKEND_OPTIONS", "HalfspaceQpSettings", "ZoneOption", "StageQp",
@@ -464,11 +465,11 @@ def solve_stage(problem: DeviationProblem, stage: Stage, settings: HalfspaceQpSe
 
 def _backend_factory(settings: HalfspaceQpSettings) -> Callable[[StageQp], QpBackend]:
     if settings.backend == "osqp-direct":
-        from .qp_osqp_ import OsqpDirectBackend
+        from comet_opt.solvers.qp_osqp_direct import OsqpDirectBackend
 
         return lambda qp: OsqpDirectBackend(qp, settings.options)
     if settings.backend not in qpsolvers.available_solvers:
-        from .problem import SolverNotFound
+        from comet_opt.core.problem import SolverNotFound
 
         raise SolverNotFound(f"qpsolvers backend {settings.backend!r} is not installed; "
                              f"available: {', '.join(qpsolvers.available_solvers)}")

@@ -41,7 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 import pyscipopt
 
-from .problem import DeviationProblem, DeviationResult, ProblemError
+from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError
+
 from .programs import Stage, StageOutcome, run_stages
 
 __all__ = ["MiqcpSettings", "solve", "stage_model"]

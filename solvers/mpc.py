@@ -1,7 +1,7 @@
 """Unicycle MPC that carries out the CoMet deviation with smooth, limit-respecting commands.
 
 :class:`MPCController` turns an :class:`MPCObservation` (robot state, goal, the CoMet
-:class:`~comet_opt.solvers.problem.DeviationResult` and the freezing zones over the horizon)
+:class:`~comet_opt.core.problem.DeviationResult` and the freezing zones over the horizon)
 into a :class:`Command` ``(v, omega)`` with :meth:`MPCController.step`. The optimal control
 problem (state ``(x, y, theta, v, omega)`` plus the previous control, accelerations as controls,
 profile bounds, cost and zone constraints) is documented in :mod:`comet_opt.solvers.mpc_ocp`;
@@ -75,10 +75,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from comet_opt.core.problem import DeviationResult, Zone
+from comet_opt.core.types import as_vector
 from comet_opt.models.pedestrians import ZoneForecast
 from comet_opt.models.profiles import RobotProfile, get_profile
 from comet_opt.models.unicycle import Unicycle
-from comet_opt.types import as_vector
 
 from .mpc_nlp import NLP_BACKENDS, NLPBackend
 from .mpc_ocp import (
@@ -96,7 +97,6 @@ from .mpc_ocp import (
     rollout_function,
 )
 from .mpc_rti import RTI_BACKENDS, RTIBackend
-from .problem import DeviationResult, Zone
 
 __all__ = [
     "MPCSettings", "MPCWeights", "MPCObservation", "Command", "MPCController", "BACKENDS",
@@ -187,7 +187,7 @@ class MPCObservation:
         Velocity of every current zone (m/s), e.g. its group's mean velocity (CoMet).
     people : sequence of Person, or array_like (P, 2)
         Every person near the robot (objects with ``position`` and ``velocity``, e.g.
-        :class:`comet_opt.types.Person`, or positions); each one is an obstacle (module
+        :class:`comet_opt.core.types.Person`, or positions); each one is an obstacle (module
         docstring). Stored as positions, shape (P, 2).
     people_velocities : array_like (P, 2) or None
         Velocities (m/s); default: from the Person objects, zeros for bare positions.

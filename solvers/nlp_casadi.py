@@ -45,7 +45,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .problem import DeviationProblem, DeviationResult, ProblemError, wrap_angle
+from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError, wrap_angle
+
 from .programs import Stage, StageOutcome, angular_bound, run_stages, stage_violation
 
 __all__ = ["NlpSettings", "solve", "solve_ipopt", "solve_fatrop", "solve_sqp", "stage_nlp"]

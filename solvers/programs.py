@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from .problem import DeviationProblem, DeviationResult, wrap_angle
+from comet_opt.core.problem import DeviationProblem, DeviationResult, wrap_angle
 
 __all__ = ["Stage", "StageOutcome", "stages", "run_stages", "cross", "point_violation",
            "segment_violation", "stage_violation", "phi_blocked", "FAILURE_STATUSES",

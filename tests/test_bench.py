@@ -18,9 +18,9 @@ from comet_opt.bench.metrics import (
     shifted_geometric_mean,
     time_stats,
 )
-from comet_opt.bench.profiles import PROFILES, family_of, settings_for
 from comet_opt.bench.runner import KEY_FIELDS, ResultsFile, run_benchmark
 from comet_opt.bench.testsets import build_named_set, load_testset, save_testset
+from comet_opt.bench.tolerances import PROFILES, family_of, settings_for
 from comet_opt.cli import main
 from comet_opt.solvers import DeviationProblem, DeviationResult, register_solver
 from comet_opt.solvers.exact import solve as exact_solve

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from comet_opt.cli import main
+from comet_opt.core.params import CometParams
+from comet_opt.core.types import Person
 from comet_opt.datasets import read_groups, read_obsmat
-from comet_opt.group_eval import PRF, evaluate, gmitre, group_correctness, pairwise_counts
-from comet_opt.group_tracking import GroupTracker, PersistenceSettings
-from comet_opt.params import CometParams
-from comet_opt.types import Person
+from comet_opt.evaluation.groups import PRF, evaluate, gmitre, group_correctness, pairwise_counts
+from comet_opt.method.group_tracking import GroupTracker, PersistenceSettings
 
 
 def test_pairwise_counts():

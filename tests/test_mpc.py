@@ -21,6 +21,7 @@ import math
 import numpy as np
 import pytest
 
+from comet_opt.core.problem import DeviationProblem, DeviationResult, Zone
 from comet_opt.models import Unicycle, get_profile
 from comet_opt.solvers.exact import solve as exact_solve
 from comet_opt.solvers.mpc import (
@@ -33,7 +34,6 @@ from comet_opt.solvers.mpc import (
     enforce_limits,
     reference_path,
 )
-from comet_opt.solvers.problem import DeviationProblem, DeviationResult, Zone
 
 DT = 0.1
 EPS = 1e-9
@@ -484,7 +484,7 @@ def test_zone_walking_into_stopped_robot_backs_away():
 
 
 def test_observation_accepts_person_objects():
-    from comet_opt.types import Person
+    from comet_opt.core.types import Person
 
     obs = MPCObservation([0, 0, 0, 0, 0], [1, 0], people=[Person(1, [1.0, 2.0], [0.1, 0.0]),
                                                             Person(2, [3.0, 1.0], [0.0, 0.0])])

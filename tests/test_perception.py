@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from comet_opt.cli import main
-from comet_opt.cohesion import interacting
+from comet_opt.core.types import Face
+from comet_opt.method.cohesion import interacting
 from comet_opt.perception import (
     Intrinsics,
     LocalisationSettings,
@@ -27,7 +28,6 @@ from comet_opt.perception.synthetic import (
     SyntheticScene,
 )
 from comet_opt.perception.tracking import SortTracker
-from comet_opt.types import Face
 
 
 def test_localisation_with_noise_and_holes_is_within_10cm():

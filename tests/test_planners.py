@@ -9,20 +9,21 @@ import numpy as np
 import pytest
 
 from comet_opt.cli import main
+from comet_opt.core.problem import DeviationProblem
+from comet_opt.core.types import Person, RobotState
 from comet_opt.evaluation.report import write_csv
 from comet_opt.evaluation.trials import CSV_COLUMNS, EvalConfig, run_sweep, sweep_specs
+from comet_opt.method.scene import cone_zones
 from comet_opt.models.profiles import get_profile
 from comet_opt.models.unicycle import Unicycle
 from comet_opt.planners import (
     Command,
     Observation,
     PlannerContext,
-    RobotLimits,
     available_planners,
     make_planner,
     register_planner,
 )
-from comet_opt.planners.deviation import outside_cone_zones
 from comet_opt.planners.dwa import (
     DWAConfig,
     calc_admissible,
@@ -34,15 +35,13 @@ from comet_opt.planners.dwa import (
     window_admissible,
 )
 from comet_opt.solvers import solve_deviation
-from comet_opt.solvers.problem import DeviationProblem
-from comet_opt.types import Person, RobotState
 
-LIMITS = RobotLimits.from_profile(get_profile("turtlebot2"))
+LIMITS = get_profile("turtlebot2")
 
 
 def _obs(people=(), v=0.5):
     robot = RobotState([0, 0], 0.0, [v, 0], [10, 0])
-    return Observation(0.0, robot, v, 0.0, tuple(people), (), np.zeros((0, 2, 2)), 0.2)
+    return Observation.of(0.0, robot, 0.0, tuple(people), (), np.zeros((0, 2, 2)), 0.2)
 
 
 def test_dynamic_window_respects_speed_and_acceleration_limits():
@@ -83,7 +82,7 @@ def test_dwa_steers_around_a_person_ahead_and_relaxed_ids_drop_the_margin():
     # 0.9 m of free way is enough to brake from 0.56 m/s: all admissible, not all conflict-free
     assert cmd.admissible and info["admissible"] == info["candidates"]
     assert info["conflict_free"] < info["candidates"]
-    assert abs(cmd.w) > 0.1                               # turns away rather than straight
+    assert abs(cmd.omega) > 0.1                               # turns away rather than straight
     # two people leaving a 1.3 m gap straight ahead: contact fits, the 0.25 m margin does not
     a, b = Person(1, [1.6, 0.65], [0, 0]), Person(2, [1.6, -0.65], [0, 0])
     cfg = DWAConfig(obstacle_cost_gain=0.0)
@@ -126,7 +125,7 @@ def test_dwa_reports_a_freeze_when_nothing_is_admissible():
 
 def test_cone_zones_block_exactly_the_deviations_beyond_the_limit():
     robot = RobotState([1, 2], 0.4, [0.7 * math.cos(0.4), 0.7 * math.sin(0.4)], [9, 9])
-    zones = outside_cone_zones(robot, 2.1, math.radians(60))
+    zones = cone_zones(robot, 2.1, math.radians(60))
     from comet_opt.solvers.exact import blocked_mask
 
     prob = DeviationProblem(robot.position, robot.velocity, robot.goal, 3.0, zones)
@@ -214,12 +213,12 @@ def test_window_spans_window_time_but_each_command_stays_within_one_period(dt):
     assert hi_v == pytest.approx(LIMITS.max_accel * 0.2)
     assert config.window_span(0.5) == 0.5            # never narrower than one period
     person = Person(1, [1.2, 0.05], [0.0, 0.0])    # just left of the path: turn right
-    robot = RobotState([0, 0], 0.0, [0, 0], [10, 0])
     for v, w in [(0.0, 0.0), (0.4, 0.5), (0.7, -1.0)]:
-        obs = Observation(0.0, robot, v, w, (person,), (), np.zeros((0, 2, 2)), dt)
+        robot = RobotState([0, 0], 0.0, [v, 0], [10, 0])
+        obs = Observation.of(0.0, robot, w, (person,), (), np.zeros((0, 2, 2)), dt)
         cmd, _ = dwa_control(obs, LIMITS, config)
         assert abs(cmd.v - v) <= LIMITS.max_accel * dt + 1e-12
-        assert abs(cmd.w - w) <= LIMITS.max_alpha * dt + 1e-12
-        assert LIMITS.min_v <= cmd.v <= LIMITS.max_v
+        assert abs(cmd.omega - w) <= LIMITS.max_alpha * dt + 1e-12
+        assert 0.0 <= cmd.v <= LIMITS.max_v
     with pytest.raises(ValueError, match="window_time"):
         DWAConfig(window_time=0.0)

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from comet_opt.bench.agreement import adversarial_cases, compare, cross_check
 from comet_opt.solvers import DeviationProblem, available_solvers, solve_deviation
 from comet_opt.solvers.exact import verify
-from comet_opt.verification import adversarial_cases, compare, cross_check
 
 PROGRAMS = available_solvers(kind="program")
 CIRCLE = [s for s in PROGRAMS if not s.startswith("qp-")]

@@ -10,6 +10,7 @@ import osqp
 import pytest
 import scipy.sparse as sp
 
+from comet_opt.bench.agreement import random_cases
 from comet_opt.solvers import DeviationProblem, solve_deviation
 from comet_opt.solvers.halfspace_qp import (
     HalfspaceQpSettings,
@@ -20,8 +21,7 @@ from comet_opt.solvers.halfspace_qp import (
     stage_qp,
 )
 from comet_opt.solvers.programs import run_stages, stages
-from comet_opt.solvers.qp_osqp_ import OsqpDirectBackend
-from comet_opt.verification import random_cases
+from comet_opt.solvers.qp_osqp_direct import OsqpDirectBackend
 
 SQUARE = [[0.5, -0.5], [1.5, -0.5], [1.5, 0.5], [0.5, 0.5]]
 

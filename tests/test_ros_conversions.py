@@ -18,13 +18,13 @@ from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped  # no
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from visualization_msgs.msg import Marker  # noqa: E402
 
-from comet_opt.params import CometParams  # noqa: E402
-from comet_opt.planner import plan  # noqa: E402
-from comet_opt.types import Person, RobotState  # noqa: E402
+from comet_opt.core.params import CometParams  # noqa: E402
+from comet_opt.core.types import Person, RobotState  # noqa: E402
+from comet_opt.method.scene import plan  # noqa: E402
+from comet_opt.models.profiles import RobotProfile  # noqa: E402
 from comet_opt_ros import conversions as cv  # noqa: E402
 from comet_opt_ros.rgbd import bgr_from_image, frame_from_messages  # noqa: E402
 from comet_opt_ros.safety import (  # noqa: E402
-    CommandLimits,
     EmergencyStopLatch,
     Watchdog,
     limit_command,
@@ -34,7 +34,7 @@ from comet_opt_ros.settings import (  # noqa: E402
     SettingsError,
     flatten_ros_yaml,
 )
-from comet_opt_ros.tracking import PoseArrayTracker, TrackerSettings  # noqa: E402
+from comet_opt_ros.tracking import PoseArrayTracker, PoseTrackerSettings  # noqa: E402
 
 ROS_DIR = Path(__file__).resolve().parents[1] / "ros_bridge"
 CONFIGS = sorted((ROS_DIR / "config").glob("*.yaml"))
@@ -188,7 +188,7 @@ def test_rgbd_frame_from_messages():
 
 # -- tracker -----------------------------------------------------------------------------------
 def test_tracker_keeps_ids_and_estimates_velocity_in_any_order():
-    tr = PoseArrayTracker(TrackerSettings(gate=0.8))
+    tr = PoseArrayTracker(PoseTrackerSettings(gate=0.8))
     rng = np.random.default_rng(3)
     P0 = np.array([[1.0, 0.0], [1.0, 1.0], [4.0, -1.0]])
     V = np.array([[0.5, 0.0], [0.0, -0.3], [-1.0, 0.2]])
@@ -210,7 +210,7 @@ def test_tracker_keeps_ids_and_estimates_velocity_in_any_order():
 
 
 def test_tracker_new_tracks_static_then_dropped_after_max_age():
-    tr = PoseArrayTracker(TrackerSettings(max_age=0.5))
+    tr = PoseArrayTracker(PoseTrackerSettings(max_age=0.5))
     (p,) = tr.step(0.0, [[0.0, 0.0]])
     assert p.id == 1 and p.speed == 0.0
     (q,) = tr.step(0.1, [[5.0, 0.0]])          # outside the gate: a new person
@@ -223,11 +223,12 @@ def test_tracker_new_tracks_static_then_dropped_after_max_age():
 
 def test_tracker_settings_name_the_field():
     with pytest.raises(ValueError, match="tracker.alpha"):
-        TrackerSettings(alpha=0.0)
+        PoseTrackerSettings(alpha=0.0)
 
 
 # -- safety ------------------------------------------------------------------------------------
-LIM = CommandLimits(max_v=0.46, max_omega=1.9, max_accel=1.0, max_alpha=2.0)
+LIM = RobotProfile("test", max_v=0.46, max_omega=1.9, max_accel=1.0, max_alpha=2.0, radius=0.2,
+                  max_reverse=0.1)
 
 
 def test_limit_command_speed_and_acceleration():
@@ -237,8 +238,11 @@ def test_limit_command_speed_and_acceleration():
     out = limit_command(0.3, 0.2, (0.3, 0.15), LIM, 0.05)
     assert (out.v, out.omega, out.clipped) == (0.3, 0.2, "")
     assert limit_command(-0.2, 0.0, (0.0, 0.0), LIM, 0.05).v == 0.0     # no reverse
-    rev = CommandLimits(0.46, 1.9, 1.0, 2.0, allow_reverse=True)
-    assert limit_command(-0.2, 0.0, (0.0, 0.0), rev, 0.5).v == pytest.approx(-0.2)
+    # reversing, when allowed, down to the profile's max_reverse (the one robot model)
+    assert limit_command(-0.05, 0.0, (0.0, 0.0), LIM, 0.5, allow_reverse=True).v == \
+        pytest.approx(-0.05)
+    assert limit_command(-0.2, 0.0, (0.0, 0.0), LIM, 0.5, allow_reverse=True).v == \
+        pytest.approx(-0.1)
 
 
 def test_limit_command_nan_brakes_within_limits():

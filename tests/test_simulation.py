@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from comet_opt.core.params import CometParams
 from comet_opt.datasets import read_obsmat
 from comet_opt.evaluation.metrics import trial_metrics
 from comet_opt.evaluation.trials import SIM_PARAMS
 from comet_opt.models.profiles import get_profile
-from comet_opt.params import CometParams
-from comet_opt.planners import BUILTIN_PLANNERS, PlannerContext, RobotLimits, make_planner
+from comet_opt.planners import BUILTIN_PLANNERS, PlannerContext, make_planner
 from comet_opt.simulation import (
     corridor,
     load_scenario,
@@ -27,7 +27,7 @@ from comet_opt.simulation import (
 )
 from comet_opt.simulation.crowd import ReplayCrowdModel, build_crowd, linear_state
 
-LIMITS = RobotLimits.from_profile(get_profile("turtlebot2"))
+LIMITS = get_profile("turtlebot2")
 PARAMS = CometParams(**SIM_PARAMS)
 
 
@@ -194,8 +194,9 @@ def test_no_stall_in_front_of_a_standing_group_with_the_spec_defaults(planner, d
     # sensing_x_min 0.5) dwa-comet stopped 0.3 m short of the group's margin and stayed there
     # (plain DWA too: its goal term was a heading only and every predicted margin violation
     # was inadmissible). It must now go round the group to the goal without freezing.
-    ctx = PlannerContext(LIMITS, 0.2, CometParams(),
-                         options={"grouping": "perceived", "max_deviation": math.pi / 2})
+    options = {} if planner == "dwa" else {"grouping": "perceived",
+                                           "max_deviation": math.pi / 2}
+    ctx = PlannerContext(LIMITS, 0.2, CometParams(), options=options)
     tr = run_trial(_standing_group(dy), make_planner(planner, ctx), LIMITS)
     m = trial_metrics(tr)
     assert m["success"] and not m["frozen"] and not m["collision"]

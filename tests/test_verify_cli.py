@@ -6,9 +6,7 @@ import json
 
 import numpy as np
 
-from comet_opt.cli import main
-from comet_opt.solvers import DeviationResult, solve_deviation
-from comet_opt.verification import (
+from comet_opt.bench.agreement import (
     CATEGORIES,
     ProblemSet,
     SceneCase,
@@ -17,6 +15,8 @@ from comet_opt.verification import (
     random_cases,
     random_scenes,
 )
+from comet_opt.cli import main
+from comet_opt.solvers import DeviationResult, solve_deviation
 
 
 def test_problem_sets_round_trip_through_json(tmp_path):

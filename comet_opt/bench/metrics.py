@@ -10,7 +10,7 @@ answer counts only when
 3. it is admissible according to the independent checker
    :func:`comet_opt.solvers.exact.verify` at ``feasibility_tol`` (its shapely checks of the
    returned point or segment: ``*_admissible`` and ``fallback_inside``, as
-   :func:`comet_opt.verification.compare` uses them).
+   :func:`comet_opt.bench.agreement.compare` uses them).
 
 Optimality is judged by the gap to the exact optimum, and the exact reference itself is checked
 with every test of ``verify`` at the strict default tolerance (1e-6 m; ``ref_verified``). The
@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from comet_opt.solvers.problem import DeviationProblem, DeviationResult
+from comet_opt.core.problem import DeviationProblem, DeviationResult
 
 __all__ = ["DeviationCheck", "check_deviation", "admissible_by_verify", "primal_residual",
            "shifted_geometric_mean", "time_stats", "performance_profile", "SHIFT"]

@@ -129,7 +129,7 @@ def capture_mpc_cases(n_cases: int, seed: int = 0, peds: int = 20, every: int = 
     """Run corridor trials of the simulation closed loop and keep stage problems.
 
     The simulation (:func:`comet_opt.simulation.simulator.run_trial`) drives its ``mpc-comet``
-    planner (:class:`comet_opt.planners.mpc.MPCCometPlanner`, horizon ``horizon``, step
+    planner (:class:`comet_opt.planners.mpc_comet.MPCComet`, horizon ``horizon``, step
     ``dt``) through corridor scenarios with ``peds`` pedestrians; every ``every``-th stage
     problem that constrains a zone is kept when the converged reference (ipopt,
     ``tol = 1e-10``) solves it. Returns the cases, the number dropped for want of a reference,
@@ -138,13 +138,13 @@ def capture_mpc_cases(n_cases: int, seed: int = 0, peds: int = 20, every: int = 
     from dataclasses import asdict
 
     from comet_opt.models.profiles import get_profile as robot_profile
-    from comet_opt.planners.base import PlannerContext, RobotLimits
+    from comet_opt.planners.base import PlannerContext
     from comet_opt.planners.registry import make_planner
     from comet_opt.simulation.scenario import corridor
     from comet_opt.simulation.simulator import SimConfig, run_trial
     from comet_opt.solvers.mpc import make_backend
 
-    limits = RobotLimits.from_profile(robot_profile(robot))
+    limits = robot_profile(robot)
     cfg = SimConfig(dt=dt)
     cases: list[MPCCase] = []
     dropped = 0
@@ -153,7 +153,7 @@ def capture_mpc_cases(n_cases: int, seed: int = 0, peds: int = 20, every: int = 
     for trial in range(max_trials):
         if len(cases) >= n_cases:
             break
-        ctx = PlannerContext(limits, dt, seed=seed + trial, options={"mpc_horizon": horizon})
+        ctx = PlannerContext(limits, dt, seed=seed + trial, options={"horizon": horizon})
         inner = make_planner("mpc-comet", ctx)
         sink: list = []
         run_trial(corridor(peds, seed + trial), _RecordingPlanner(inner, every, sink), limits,
@@ -197,9 +197,8 @@ def _robot_profile(meta: dict[str, Any]):
 
 def mpc_settings(profile_name: str, backend: str, meta: dict[str, Any]):
     """``MPCSettings`` of a backend under a benchmark profile (capture shape + tolerances)."""
+    from comet_opt.bench.tolerances import get_profile, settings_for
     from comet_opt.solvers.mpc import MPCSettings
-
-    from .profiles import get_profile, settings_for
 
     shape = dict(meta.get("mpc_settings", CAPTURE_SETTINGS))
     tol = settings_for(get_profile(profile_name), "mpc:" + backend)
@@ -228,10 +227,9 @@ def _residual(case: MPCCase, sol, ocp, rollout) -> float:
 def mpc_rows(chunk, progress: Callable[[int], None] | None = None
              ) -> Iterator[dict[str, Any]]:
     """Measure one MPC chunk (``chunk.solver`` is ``mpc:<backend>``)."""
+    from comet_opt.bench.tolerances import family_of, get_profile
     from comet_opt.solvers.mpc import make_backend
     from comet_opt.solvers.mpc_ocp import OCP, rollout_function
-
-    from .profiles import family_of, get_profile
 
     backend = chunk.solver.split(":", 1)[1]
     meta = chunk.meta

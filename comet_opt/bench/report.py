@@ -22,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from comet_opt.bench.tolerances import PROFILES, family_of, get_profile
+
 from .metrics import SHIFT, performance_profile, time_stats
-from .profiles import PROFILES, family_of, get_profile
 
 __all__ = ["machine_info", "summarise", "write_report", "SolverSummary"]
 
@@ -283,7 +284,7 @@ def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
          "The half-space QPs (`qp-*`) solve a documented relaxation (the target may lie "
          "inside the disk: the robot slows down instead of turning): their success is "
          "graded on the paper's problem, and in brackets as the relaxation they are "
-         "(`comet_opt.verification.compare`).", "",
+         "(`comet_opt.bench.agreement.compare`).", "",
          "## Machine", "",
          f"- CPU: {m['cpu']} ({m['cores']} logical cores); GPU: {m['gpu']}",
          f"- OS: {m['os']}; Python {m['python']}",

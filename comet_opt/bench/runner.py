@@ -35,8 +35,9 @@ from typing import Any
 
 import numpy as np
 
+from comet_opt.bench.tolerances import WARM_START_KEYWORD, family_of, get_profile, settings_for
+
 from .metrics import admissible_by_verify, check_deviation
-from .profiles import WARM_START_KEYWORD, family_of, get_profile, settings_for
 from .testsets import DeviationCase, TestSet
 
 __all__ = ["RESULT_FIELDS", "ResultsFile", "Chunk", "plan_chunks", "run_chunk",
@@ -74,7 +75,7 @@ class ResultsFile:
             return []
         reader = csv.DictReader(io.StringIO(text))
         if reader.fieldnames != RESULT_FIELDS:
-            from comet_opt.commands import UsageError
+            from comet_opt.core.errors import UsageError
 
             raise UsageError(f"{self.path}: columns differ from this version's results file; "
                              "use another --out")
@@ -225,7 +226,7 @@ class ReferenceCache:
 
 def _earlier(problem):
     """The same scene one 20 Hz control period (5 cm) earlier (see the testsets module)."""
-    from comet_opt.solvers.problem import DeviationProblem
+    from comet_opt.core.problem import DeviationProblem
 
     u = problem.velocity / np.hypot(*problem.velocity)
     return DeviationProblem(problem.position - 0.05 * u, problem.velocity, problem.goal,
@@ -292,7 +293,7 @@ def _deviation_rows(chunk: Chunk, cache: ReferenceCache,
                                       verified=None if res.mode != ref.mode
                                       else _lazy_verify(cache, case, res, profile))
                 if res.extras.get("variant"):        # a documented relaxation: its own grade
-                    from comet_opt.verification import compare
+                    from comet_opt.bench.agreement import compare
 
                     row["variant_success"] = compare(case.problem, ref, res,
                                                      tol=profile.feasibility_tol).agree

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from comet_opt.solvers.problem import DeviationProblem, Zone
+from comet_opt.core.problem import DeviationProblem, Zone
 
 __all__ = [
     "DeviationCase", "DEVIATION_FAMILIES", "TestSet", "deviation_cases", "load_testset",
@@ -80,7 +80,7 @@ class DeviationCase:
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> DeviationCase:
-        from comet_opt.io import parse_deviation_problem
+        from comet_opt.core.contracts import parse_deviation_problem
 
         ws = data.get("warm_start")
         return cls(str(data["name"]), str(data.get("family", "")),
@@ -89,7 +89,7 @@ class DeviationCase:
 
     def fresh_problem(self) -> DeviationProblem:
         """A new problem object with no cached geometry (for cold runs)."""
-        from comet_opt.io import parse_deviation_problem
+        from comet_opt.core.contracts import parse_deviation_problem
 
         return parse_deviation_problem(self.problem.to_json())
 
@@ -136,7 +136,7 @@ def save_testset(testset: TestSet, path: str | Path) -> Path:
 
 def load_testset(path: str | Path) -> TestSet:
     """Read a test set written by :func:`save_testset`; errors name the line."""
-    from comet_opt.commands import UsageError
+    from comet_opt.core.errors import UsageError
 
     path = Path(path)
     try:
@@ -352,7 +352,7 @@ def deviation_cases(n_per_family: int, seed: int = 0,
 NAMED_SETS: dict[str, tuple[str, int]] = {
     "tiny": ("2 deviation problems per family and mode (20 in all), for tests", 2),
     "deviation": ("deviation problems, N per family and mode (--n, default 3)", 3),
-    "verify": ("the problems of 'comet-opt verify' (comet_opt.verification.verify_suite: "
+    "verify": ("the problems of 'comet-opt verify' (comet_opt.bench.agreement.verify_suite: "
                "half random, half adversarial), 10 N in all", 3),
 }
 
@@ -365,11 +365,11 @@ def build_named_set(name: str, n: int | None = None, seed: int = 0) -> TestSet:
     if per < 1:
         raise ValueError("n: must be >= 1")
     if name == "verify":        # reuse the verifier's generators (one set of generators)
-        from comet_opt.verification import verify_suite
+        from comet_opt.bench.agreement import verify_suite
 
         cases = [DeviationCase(c.name, c.category, c.problem, _warm_start(c.problem))
                  for c in verify_suite(10 * per, seed)]
-        return TestSet(name, cases, {"generator": "comet_opt.verification.verify_suite",
+        return TestSet(name, cases, {"generator": "comet_opt.bench.agreement.verify_suite",
                                      "n_per_family": per, "n": 10 * per, "seed": seed})
     cases = list(deviation_cases(per, seed))
     return TestSet(name, cases, {"generator": "comet_opt.bench.testsets", "n_per_family": per,

@@ -7,5 +7,6 @@ A command module defines ``NAME`` (the sub-command), ``HELP`` (one line),
 """
 
 
-class UsageError(ValueError):
-    """Bad input on the command line or in an input file; the message names the field."""
+from comet_opt.core.errors import UsageError
+
+__all__ = ["UsageError"]

@@ -112,9 +112,9 @@ def run(args) -> int:
     import json
 
     from comet_opt.bench.mpc_cases import mpc_backend_names
-    from comet_opt.bench.profiles import PROFILES
     from comet_opt.bench.report import write_report
     from comet_opt.bench.runner import ResultsFile, deviation_solver_names, run_benchmark
+    from comet_opt.bench.tolerances import PROFILES
 
     out = Path(args.out)
     if args.repeats < 1:

@@ -17,7 +17,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from comet_opt.io import load_json, parse_deviation_problem
+    from comet_opt.core.contracts import load_json, parse_deviation_problem
     from comet_opt.solvers import solve_deviation
 
     problem = parse_deviation_problem(load_json(args.problem))

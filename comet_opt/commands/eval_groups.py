@@ -15,7 +15,7 @@ DEFAULT_RULE = "persistent"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from ..params import GROUP_RULES
+    from comet_opt.core.params import GROUP_RULES
 
     parser.add_argument("--obsmat", required=True, help="obsmat.txt (plain or gzip)")
     parser.add_argument("--groups", required=True, help="groups.txt (one group of IDs per line)")
@@ -34,9 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import math
 
+    from comet_opt.core.params import CometParams
+    from comet_opt.evaluation.groups import evaluate
+
     from ..datasets import read_groups, read_obsmat
-    from ..group_eval import evaluate
-    from ..params import CometParams
 
     if args.window < 1:
         raise UsageError(f"--window: must be >= 1, got {args.window}")

@@ -17,9 +17,10 @@ def run(args) -> int:
     import json
     from pathlib import Path
 
-    from comet_opt.planner import check_proposition1, plan
+    from comet_opt.method.examples import example_scene, scene_to_json
+    from comet_opt.method.proposition1 import check_proposition1
+    from comet_opt.method.scene import plan
     from comet_opt.plot import plot_scene
-    from comet_opt.scenes import example_scene, scene_to_json
 
     robot, people, params = example_scene()
     scene = plan(robot, people, params)

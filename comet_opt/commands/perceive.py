@@ -32,7 +32,8 @@ def run(args: argparse.Namespace) -> int:
 
     import cv2
 
-    from ..params import CometParams
+    from comet_opt.core.params import CometParams
+
     from ..perception.annotate import annotate
     from ..perception.pipeline import PerceptionPipeline
     from ..perception.sources import open_source

@@ -15,8 +15,9 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from comet_opt.io import load_json, parse_scene
-    from comet_opt.planner import check_proposition1, plan
+    from comet_opt.core.contracts import load_json, parse_scene
+    from comet_opt.method.proposition1 import check_proposition1
+    from comet_opt.method.scene import plan
 
     robot, people, params = parse_scene(load_json(args.scene))
     scene = plan(robot, people, params, solver=args.solver)

@@ -23,9 +23,10 @@ def run(args) -> int:
     import numpy as np
 
     from comet_opt.commands import UsageError
-    from comet_opt.io import load_json, parse_scene
-    from comet_opt.planner import check_proposition1, plan
-    from comet_opt.scenes import random_scene, scene_to_json
+    from comet_opt.core.contracts import load_json, parse_scene
+    from comet_opt.method.examples import random_scene, scene_to_json
+    from comet_opt.method.proposition1 import check_proposition1
+    from comet_opt.method.scene import plan
 
     if args.random < 0:
         raise UsageError("--random: must be >= 0")

@@ -58,9 +58,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--sequence", default="eth", choices=["eth", "hotel", "zara01"],
                         help="replay sequence")
     parser.add_argument("--data-dir", default=None, help="shared data directory (replay)")
-    parser.add_argument("--grouping", choices=["oracle", "perceived"], default="oracle",
-                        help="CoMet groups: the scenario's (pre-assigned cohesion) or "
-                             "classified from the observed people (SPEC §2-3)")
+    parser.add_argument("--grouping", choices=["auto", "oracle", "perceived"], default="auto",
+                        help="CoMet groups: the scenario's (pre-assigned cohesion; 'auto' "
+                             "does so when the scenario has groups) or classified from the "
+                             "observed people (SPEC §2-3)")
     parser.add_argument("--plugin", action="append", default=[], metavar="MODULE",
                         help="import MODULE first (it may call register_planner)")
     parser.add_argument("--replay", action="store_true",
@@ -86,6 +87,12 @@ def _settings(args) -> dict:
     return s
 
 
+def _option_names(cls) -> set[str]:
+    import dataclasses
+
+    return {f.name for f in dataclasses.fields(cls)} if cls is not None else set()
+
+
 def run(args) -> int:
     import importlib
 
@@ -105,7 +112,7 @@ def run(args) -> int:
         sweep_specs,
     )
     from comet_opt.models.profiles import get_profile
-    from comet_opt.planners import available_planners
+    from comet_opt.planners import available_planners, planner_options
     from comet_opt.simulation.scenario import save_scenario
 
     s = _settings(args)
@@ -126,7 +133,9 @@ def run(args) -> int:
     data_dir = args.data_dir or _default_data_dir()
     if s["scenario"] == "replay" and not Path(data_dir).is_dir():
         raise UsageError(f"--data-dir: {data_dir} is not a directory")
-    config = EvalConfig(robot=args.robot, options={"grouping": args.grouping},
+    options = {p: {"grouping": args.grouping} for p in s["planners"]
+               if "grouping" in _option_names(planner_options(p))}
+    config = EvalConfig(robot=args.robot, options=options,
                         data_dir=data_dir, sequence=args.sequence, plugins=tuple(args.plugin))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -32,8 +32,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from pathlib import Path
 
-    from comet_opt.solvers import available_solvers
-    from comet_opt.verification import (
+    from comet_opt.bench.agreement import (
         ProblemSet,
         check_scenes,
         cross_check,
@@ -41,6 +40,7 @@ def run(args) -> int:
         verify_suite,
         write_json,
     )
+    from comet_opt.solvers import available_solvers
 
     if args.n < 0:
         raise UsageError("--n: must be >= 0")

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from shapely.geometry import MultiPoint, Point
 
-from comet_opt.solvers.problem import wrap_angle
+from comet_opt.core.problem import wrap_angle
 
 __all__ = ["average_deviation_deg", "path_length", "normalized_path_length", "freeze_mask",
            "freeze_events", "time_to_goal", "success", "min_gap", "group_intrusions",

@@ -18,7 +18,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from comet_opt.params import CometParams
+from comet_opt.core.params import CometParams
 
 from .metrics import METRIC_COLUMNS, trial_metrics
 
@@ -47,7 +47,9 @@ class EvalConfig:
     params : dict
         Overrides of :class:`CometParams` (default :data:`SIM_PARAMS`).
     options : dict
-        Planner options (``grouping``, ``max_deviation``, ``mpc_backend`` ...).
+        Planner options per planner name: ``{name: {key: value}}``, parsed by each planner's
+        options dataclass (:func:`comet_opt.planners.planner_options`; an unknown key is an
+        error).
     data_dir : str or None
         Shared data directory (replay scenario).
     sequence : str
@@ -87,9 +89,8 @@ def sweep_specs(scenario: str, sizes: Sequence[int], planners: Sequence[str], tr
 
 def _limits(config: EvalConfig):
     from comet_opt.models.profiles import get_profile
-    from comet_opt.planners.base import RobotLimits
 
-    return RobotLimits.from_profile(get_profile(config.robot))
+    return get_profile(config.robot)
 
 
 def _import_plugins(plugins: Iterable[str]) -> None:
@@ -115,7 +116,7 @@ def simulate_spec(spec: TrialSpec, config: EvalConfig):
     _import_plugins(config.plugins)
     limits = _limits(config)
     ctx = PlannerContext(limits, config.dt, config.comet_params(), seed=spec.seed,
-                         options=dict(config.options))
+                         options=dict(config.options.get(spec.planner, {})))
     planner = make_planner(spec.planner, ctx)
     return run_trial(build_scenario(spec, config), planner, limits, SimConfig(dt=config.dt),
                      spec.planner)

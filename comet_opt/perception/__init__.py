@@ -7,9 +7,9 @@ from .detection import Detection, HOGDetector, YoloOnnxDetector, decode_yolov8
 from .frames import CameraMount, Intrinsics, Odometry, RGBDFrame
 from .localisation import LocalisationSettings, linear_fov_error, locate
 from .pipeline import Perception, PerceptionPipeline, PipelineSettings
-from .tracking import SortTracker, TrackerSettings
+from .tracking import SortSettings, SortTracker
 
 __all__ = ["Detection", "HOGDetector", "YoloOnnxDetector", "decode_yolov8", "CameraMount",
            "Intrinsics", "Odometry", "RGBDFrame", "LocalisationSettings", "linear_fov_error",
            "locate", "Perception", "PerceptionPipeline", "PipelineSettings", "SortTracker",
-           "TrackerSettings"]
+           "SortSettings"]

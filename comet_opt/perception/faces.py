@@ -10,7 +10,7 @@ depth there is valid (the generic face's size fixes PnP's range only roughly).
 
 When no face is found (network face score below ``min_score``, a crop outside the image, PnP
 failure) the person gets no face and ``C_i`` falls back to 0, as the paper says (SPEC §3).
-The interaction condition itself (eq. 7) is :func:`comet_opt.cohesion.interacting`.
+The interaction condition itself (eq. 7) is :func:`comet_opt.method.cohesion.interacting`.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from comet_opt.params import require_positive
+from comet_opt.core.params import require_positive
 
 __all__ = ["WalkingFilterSettings", "WalkingVectorFilter", "WalkingVectors"]
 

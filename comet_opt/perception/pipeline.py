@@ -10,8 +10,8 @@
    (:mod:`.kalman`);
 5. face position and orientation (:mod:`.faces`), converted optical -> robot -> world, when a
    face estimator is configured; no face -> ``C_i = 0``;
-6. groups by the rule ``params.rule`` (:class:`comet_opt.group_tracking.GroupTracker`) and
-   cohesion per group (:func:`comet_opt.cohesion.group_cohesion`).
+6. groups by the rule ``params.rule`` (:class:`comet_opt.method.group_tracking.GroupTracker`) and
+   cohesion per group (:func:`comet_opt.method.cohesion.group_cohesion`).
 """
 
 from __future__ import annotations
@@ -21,17 +21,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..cohesion import Cohesion, group_cohesion
-from ..group_tracking import GroupTracker
-from ..groups import Grouping
-from ..params import CometParams
-from ..types import Face, Person
+from comet_opt.core.params import CometParams
+from comet_opt.core.planning import KnownGroup
+from comet_opt.core.types import Face, Person
+from comet_opt.method.cohesion import Cohesion, group_cohesion
+from comet_opt.method.group_tracking import GroupTracker
+from comet_opt.method.groups import Grouping
+
 from .detection import Detection, Detector
 from .faces import FaceEstimator
 from .frames import CameraMount, RGBDFrame
 from .kalman import WalkingFilterSettings, WalkingVectors
 from .localisation import LocalisationSettings, locate
-from .tracking import SortTracker, TrackerSettings
+from .tracking import SortSettings, SortTracker
 
 __all__ = ["PipelineSettings", "Perception", "PerceptionPipeline"]
 
@@ -41,7 +43,7 @@ class PipelineSettings:
     """Settings of every stage (each validated by its own dataclass)."""
 
     localisation: LocalisationSettings = field(default_factory=LocalisationSettings)
-    tracker: TrackerSettings = field(default_factory=TrackerSettings)
+    tracker: SortSettings = field(default_factory=SortSettings)
     walking: WalkingFilterSettings = field(default_factory=WalkingFilterSettings)
     mount: CameraMount = field(default_factory=CameraMount)
 
@@ -57,6 +59,14 @@ class Perception:
     grouping: Grouping
     cohesion: list[Cohesion]
     timings: dict[str, float]
+
+    @property
+    def known_groups(self) -> tuple[KnownGroup, ...]:
+        """The tracked groups with their cohesion, as a planner's observation carries them
+        (:attr:`comet_opt.core.planning.Observation.groups`), so that perception's tracked
+        groups feed the planner (grouping ``auto``)."""
+        return tuple(KnownGroup(tuple(g), c.C_tot, c.level)
+                     for g, c in zip(self.grouping.groups, self.cohesion, strict=True))
 
     def to_json(self) -> dict:
         people = []

@@ -22,7 +22,7 @@ from scipy.optimize import linear_sum_assignment
 
 from .detection import Detection
 
-__all__ = ["TrackerSettings", "Track", "SortTracker", "iou_matrix"]
+__all__ = ["SortSettings", "Track", "SortTracker", "iou_matrix"]
 
 
 def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -41,7 +41,7 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class TrackerSettings:
+class SortSettings:
     """``iou_threshold``, ``centre_gate`` (box widths), ``min_hits``, ``max_age`` (frames)."""
 
     iou_threshold: float = 0.3
@@ -127,8 +127,8 @@ class _State:
 class SortTracker:
     """``step(detections) -> list[Track]``: confirmed tracks matched in this frame."""
 
-    def __init__(self, settings: TrackerSettings | None = None) -> None:
-        self.settings = TrackerSettings() if settings is None else settings
+    def __init__(self, settings: SortSettings | None = None) -> None:
+        self.settings = SortSettings() if settings is None else settings
         self._tracks: list[_State] = []
         self._next_id = 1
 
@@ -179,3 +179,13 @@ class SortTracker:
         self._tracks = [t for t in self._tracks
                         if t.misses <= s.max_age and (t.hits >= s.min_hits or t.misses == 0)]
         return sorted(out, key=lambda tr: tr.id)
+
+
+def __getattr__(name: str):
+    if name == "TrackerSettings":
+        import warnings
+
+        warnings.warn("TrackerSettings is renamed SortSettings (0.2)", DeprecationWarning,
+                      stacklevel=2)
+        return SortSettings
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,19 +1,34 @@
-"""Local planners for the simulator: one interface, ``step(observation) -> Command``.
+"""Local planners: one interface, ``step(observation) -> Command``; one module per method.
 
-Built in: ``dwa`` (the baseline), ``dwa-frozone`` and ``dwa-comet`` (DWA steered by Frozone's
-or CoMet's deviation angle, the paper's Table III) and ``mpc-comet`` (the unicycle MPC of
+Built in (CrowdNav's ``policy/`` style): ``dwa`` (:mod:`.dwa`, the baseline),
+``dwa-frozone`` (:mod:`.frozone_dwa`) and ``dwa-comet`` (:mod:`.comet_dwa`): DWA steered by
+Frozone's or CoMet's deviation through the shared layer of :mod:`.steering` (the paper's
+Table III), and ``mpc-comet`` (:mod:`.mpc_comet`: the unicycle MPC of
 :mod:`comet_opt.solvers.mpc` with CoMet's zones). Add your own with :func:`register_planner`.
 """
 
-from .base import Command, KnownGroup, Observation, Planner, PlannerContext, RobotLimits
+from comet_opt.core.planning import Command, KnownGroup, Observation, Planner
+
+from .base import BasePlanner, PlannerContext, PlannerOptions
 from .registry import (
     BUILTIN_PLANNERS,
     available_planners,
     make_planner,
+    planner_class,
     planner_factory,
+    planner_options,
     register_planner,
 )
 
-__all__ = ["Command", "KnownGroup", "Observation", "Planner", "PlannerContext", "RobotLimits",
-           "BUILTIN_PLANNERS", "available_planners", "make_planner", "planner_factory",
+__all__ = ["Command", "KnownGroup", "Observation", "Planner", "PlannerContext",
+           "PlannerOptions", "BasePlanner", "BUILTIN_PLANNERS", "available_planners",
+           "make_planner", "planner_class", "planner_factory", "planner_options",
            "register_planner"]
+
+
+def __getattr__(name: str):
+    if name == "RobotLimits":
+        from . import base
+
+        return base.__getattr__(name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -47,15 +47,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from comet_opt.solvers.problem import wrap_angle
+from comet_opt.core.planning import Command, Observation
+from comet_opt.core.types import wrap_angle
+from comet_opt.models.profiles import RobotProfile
 
-from .base import Command, Observation, PlannerContext, RobotLimits
+from .base import BasePlanner, PlannerOptions
 
 __all__ = ["DWAConfig", "DWAPlanner", "calc_dynamic_window", "first_step",
            "sample_window",
            "predict_trajectories", "predict_people", "calc_people_gaps", "calc_wall_gaps",
            "calc_to_goal_cost", "calc_progress", "calc_free_distance", "calc_admissible",
-           "window_admissible", "dwa_control"]
+           "window_admissible", "dwa_control", "person_radii", "DWAOptions"]
 
 
 @dataclass(frozen=True)
@@ -129,7 +131,7 @@ class DWAConfig:
         return self.sim_dt * np.arange(1, k + 1)
 
 
-def calc_dynamic_window(v: float, w: float, limits: RobotLimits, dt: float
+def calc_dynamic_window(v: float, w: float, limits: RobotProfile, dt: float
                         ) -> tuple[float, float, float, float]:
     """Speeds reachable within the time ``dt``: ``(v_lo, v_hi, w_lo, w_hi)``.
 
@@ -138,14 +140,14 @@ def calc_dynamic_window(v: float, w: float, limits: RobotLimits, dt: float
     sent); the window is the intersection of the speed limits and ``v +- a_max dt``,
     ``w +- alpha_max dt``.
     """
-    v_lo = max(limits.min_v, v - limits.max_accel * dt)
+    v_lo = max(0.0, v - limits.max_accel * dt)          # DWA drives forwards only
     v_hi = min(limits.max_v, v + limits.max_accel * dt)
     w_lo = max(-limits.max_omega, w - limits.max_alpha * dt)
     w_hi = min(limits.max_omega, w + limits.max_alpha * dt)
     return v_lo, max(v_lo, v_hi), w_lo, max(w_lo, w_hi)
 
 
-def first_step(v_target: float, w_target: float, v: float, w: float, limits: RobotLimits,
+def first_step(v_target: float, w_target: float, v: float, w: float, limits: RobotProfile,
                dt: float) -> tuple[float, float]:
     """The command for this control period towards the candidate ``(v_target, w_target)``.
 
@@ -201,11 +203,17 @@ def predict_people(positions: np.ndarray, velocities: np.ndarray, times: np.ndar
     return P[None] + Vp[None] * np.asarray(times, float)[:, None, None]
 
 
+def person_radii(people, default: float) -> np.ndarray:
+    """Body radius (m) of each person: their own, else ``default``; shape ``(N,)``."""
+    return np.array([default if p.radius is None else p.radius for p in people], float)
+
+
 def calc_people_gaps(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
-                     contact: float) -> np.ndarray:
+                     contact: float | np.ndarray) -> np.ndarray:
     """Gap (m) between the robot and every predicted person at every rollout time.
 
-    ``contact`` = robot radius + person radius. Returns shape ``(S, K, N)``.
+    ``contact`` = robot radius + person radius (a number, or one per person, shape ``(N,)``).
+    Returns shape ``(S, K, N)``.
     """
     dx = X[:, :, None] - predicted[None, :, :, 0]
     dy = Y[:, :, None] - predicted[None, :, :, 1]
@@ -270,7 +278,7 @@ def calc_free_distance(V: np.ndarray, times: np.ndarray, contact_gaps: np.ndarra
     return np.where(first < 0, np.inf, np.abs(V) * t_prev)
 
 
-def calc_admissible(V: np.ndarray, free_distance: np.ndarray, limits: RobotLimits,
+def calc_admissible(V: np.ndarray, free_distance: np.ndarray, limits: RobotProfile,
                     dt: float) -> np.ndarray:
     """Fox et al.'s admissible velocities: ``v dt + v^2 / (2 a_max) <= dist(v, w)``.
 
@@ -282,7 +290,7 @@ def calc_admissible(V: np.ndarray, free_distance: np.ndarray, limits: RobotLimit
     return V * dt + V * V / (2.0 * limits.max_accel) <= free_distance + 1e-12
 
 
-def window_admissible(obs: Observation, limits: RobotLimits, config: DWAConfig | None = None,
+def window_admissible(obs: Observation, limits: RobotProfile, config: DWAConfig | None = None,
                       person_radius: float = 0.3) -> bool:
     """True when some command of the dynamic window is admissible (:func:`calc_admissible`).
 
@@ -291,7 +299,7 @@ def window_admissible(obs: Observation, limits: RobotLimits, config: DWAConfig |
     """
     config = DWAConfig() if config is None else config
     r = obs.robot
-    V, W = sample_window(calc_dynamic_window(obs.v, obs.w, limits,
+    V, W = sample_window(calc_dynamic_window(obs.v, obs.omega, limits,
                                              config.window_span(obs.dt)), config.n_v,
                          config.n_w)
     X, Y, _ = predict_trajectories(r.position[0], r.position[1], r.heading, V, W, config.times)
@@ -300,27 +308,28 @@ def window_admissible(obs: Observation, limits: RobotLimits, config: DWAConfig |
         obs.dt).any())
 
 
-def _step_speeds(V: np.ndarray, obs: Observation, limits: RobotLimits) -> np.ndarray:
+def _step_speeds(V: np.ndarray, obs: Observation, limits: RobotProfile) -> np.ndarray:
     """Speeds (m/s) the robot actually drives this period towards each candidate ``V``
     (:func:`first_step`): admissibility brakes from these, not from the candidates (equal
     when the window spans one period)."""
-    v_lo, v_hi, _, _ = calc_dynamic_window(obs.v, obs.w, limits, obs.dt)
+    v_lo, v_hi, _, _ = calc_dynamic_window(obs.v, obs.omega, limits, obs.dt)
     return np.clip(V, v_lo, v_hi)
 
 
-def _static_gaps(X: np.ndarray, Y: np.ndarray, obs: Observation, limits: RobotLimits,
+def _static_gaps(X: np.ndarray, Y: np.ndarray, obs: Observation, limits: RobotProfile,
                  person_radius: float) -> np.ndarray:
     """Smallest gap (m) to bodies at their current positions and to walls, ``(S, K)``."""
     g = np.full(X.shape, np.inf)
     if obs.people:
         P = np.array([p.position for p in obs.people])
-        g = calc_people_gaps(X, Y, P[None], limits.radius + person_radius).min(axis=2)
+        contact = limits.radius + person_radii(obs.people, person_radius)
+        g = calc_people_gaps(X, Y, P[None], contact).min(axis=2)
     if obs.walls.size:
         g = np.minimum(g, calc_wall_gaps(X, Y, obs.walls, limits.radius))
     return g
 
 
-def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
+def dwa_control(obs: Observation, limits: RobotProfile, config: DWAConfig,
                 person_radius: float = 0.3, direction: float | None = None,
                 relaxed_ids: frozenset[int] = frozenset(), speed_cap: float | None = None
                 ) -> tuple[Command, dict]:
@@ -333,7 +342,7 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
     ----------
     obs : Observation
         The robot, people and walls.
-    limits : RobotLimits
+    limits : RobotProfile
         Speed/acceleration limits and radius.
     config : DWAConfig
         Sampling, horizon and cost weights.
@@ -354,7 +363,7 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
         diagnostics (number of admissible candidates, best cost terms).
     """
     r = obs.robot
-    window = calc_dynamic_window(obs.v, obs.w, limits, config.window_span(obs.dt))
+    window = calc_dynamic_window(obs.v, obs.omega, limits, config.window_span(obs.dt))
     if speed_cap is not None:
         cap = max(window[0], min(window[1], speed_cap))
         window = (window[0], cap, window[2], window[3])
@@ -368,7 +377,7 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
     if obs.people:
         P = np.array([p.position for p in obs.people])
         Vp = np.array([p.velocity for p in obs.people])
-        contact = limits.radius + person_radius
+        contact = limits.radius + person_radii(obs.people, person_radius)      # (N,)
         gaps = calc_people_gaps(X, Y, predict_people(P, Vp, times), contact)    # (S, K, N)
         now = np.hypot(*(P - r.position).T) - contact                          # (N,)
         margin = np.full(len(obs.people), config.social_margin)
@@ -389,7 +398,7 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
         # Nothing admissible (a freeze): people here do not stop for a halted robot, so take
         # the candidate whose worst gap is largest (an evasive move), and report the freeze.
         best = int(np.argmax(np.where(np.isfinite(clearance), clearance, 1e9) - 1e-3 * V))
-        v_cmd, w_cmd = first_step(V[best], W[best], obs.v, obs.w, limits, obs.dt)
+        v_cmd, w_cmd = first_step(V[best], W[best], obs.v, obs.omega, limits, obs.dt)
         return Command(v_cmd, w_cmd, admissible=False, mode="frozen"), info
     goal_cost = calc_to_goal_cost(X, Y, TH, r.goal, direction)
     progress = calc_progress(X, Y, r.position, r.goal, direction)
@@ -409,23 +418,32 @@ def dwa_control(obs: Observation, limits: RobotLimits, config: DWAConfig,
         mode = "evade"
         cost = np.where(ok, cost + 1e3 * violation, np.inf)
     best = int(np.argmin(cost))
-    v_cmd, w_cmd = first_step(V[best], W[best], obs.v, obs.w, limits, obs.dt)
+    v_cmd, w_cmd = first_step(V[best], W[best], obs.v, obs.omega, limits, obs.dt)
     return Command(v_cmd, w_cmd, mode=mode), info
 
 
-class DWAPlanner:
+@dataclass(frozen=True)
+class DWAOptions(PlannerOptions):
+    """Options of the ``dwa`` planner: the DWA settings (:class:`DWAConfig`)."""
+
+    dwa: DWAConfig = DWAConfig()
+
+
+class DWAPlanner(BasePlanner):
     """Plain DWA towards the goal (the baseline of the paper's Table III)."""
 
-    def __init__(self, limits: RobotLimits, config: DWAConfig | None = None,
-                 person_radius: float = 0.3) -> None:
-        self.limits = limits
-        self.config = DWAConfig() if config is None else config
-        self.person_radius = person_radius
+    Options = DWAOptions
+    name = "dwa"
 
-    @classmethod
-    def from_context(cls, ctx: PlannerContext) -> DWAPlanner:
-        return cls(ctx.limits, ctx.options.get("dwa", None), ctx.person_radius)
+    def control(self, observation: Observation, direction: float | None = None,
+                relaxed_ids: frozenset[int] = frozenset(),
+                speed_cap: float | None = None) -> Command:
+        """One DWA step, optionally steered (the interface of a base planner under a
+        deviation layer, :mod:`comet_opt.planners.steering`)."""
+        cmd, _ = dwa_control(observation, self.robot, self.options.dwa,
+                             self.context.person_radius, direction, relaxed_ids, speed_cap)
+        return cmd
 
     def step(self, observation: Observation) -> Command:
-        cmd, _ = dwa_control(observation, self.limits, self.config, self.person_radius)
-        return Command(cmd.v, cmd.w, cmd.admissible, cmd.mode or "free")
+        cmd = self.control(observation)
+        return Command(cmd.v, cmd.omega, cmd.admissible, cmd.mode or "free")

@@ -18,33 +18,47 @@ module and pass it with ``comet-opt simulate --plugin my_module``.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 
-from .base import Planner, PlannerContext
+from .base import BasePlanner, Planner, PlannerContext, PlannerOptions
 
 __all__ = ["PlannerFactory", "register_planner", "planner_factory", "available_planners",
-           "make_planner", "BUILTIN_PLANNERS"]
+           "make_planner", "planner_class", "planner_options", "BUILTIN_PLANNERS"]
 
 PlannerFactory = Callable[[PlannerContext], Planner]
 
-#: The planners of the paper's Table III plus the MPC, in report order.
-BUILTIN_PLANNERS = ("dwa", "dwa-frozone", "dwa-comet", "mpc-comet")
+#: Built-in planners, one module each, in report order: name -> "module:class". The
+#: planners of the paper's Table III plus the MPC. A new built-in is its module plus one line.
+_BUILTIN = {
+    "dwa": "comet_opt.planners.dwa:DWAPlanner",
+    "dwa-frozone": "comet_opt.planners.frozone_dwa:FrozoneDWA",
+    "dwa-comet": "comet_opt.planners.comet_dwa:CometDWA",
+    "mpc-comet": "comet_opt.planners.mpc_comet:MPCComet",
+}
+BUILTIN_PLANNERS = tuple(_BUILTIN)
+
+
+def planner_class(name: str) -> type[BasePlanner]:
+    """The class of the built-in planner ``name`` (imported on first use)."""
+    try:
+        module, cls = _BUILTIN[name].split(":")
+    except KeyError:
+        raise KeyError(f"planner {name!r} is not built in; built in: "
+                       f"{', '.join(BUILTIN_PLANNERS)}") from None
+    return getattr(importlib.import_module(module), cls)
+
+
+def planner_options(name: str) -> type[PlannerOptions] | None:
+    """The options dataclass of planner ``name`` (None for a registered factory without one:
+    such a planner gets the raw options mapping in its context)."""
+    if name in _REGISTRY.factories:
+        return getattr(_REGISTRY.factories[name], "Options", None)
+    return planner_class(name).Options if name in _BUILTIN else None
 
 
 def _builtin(name: str) -> PlannerFactory:
-    if name == "dwa":
-        from .dwa import DWAPlanner
-
-        return DWAPlanner.from_context
-    if name in ("dwa-frozone", "dwa-comet"):
-        from .deviation import DeviationDWA
-
-        return DeviationDWA.factory(name.split("-")[1])
-    if name == "mpc-comet":
-        from .mpc import MPCCometPlanner
-
-        return MPCCometPlanner.from_context
-    raise KeyError(name)
+    return planner_class(name).from_context
 
 
 class _Registry:

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from comet_opt.params import CometParams
+from comet_opt.core.params import CometParams
 
 __all__ = ["LinearCrowd", "ReplayCrowd", "SocialForceCrowd", "Scenario", "SCENARIOS",
            "REPLAY_SEQUENCES", "corridor", "open_field", "reactive", "replay", "make_scenario",

@@ -14,10 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from comet_opt.core.params import require_positive
+from comet_opt.core.planning import Command, KnownGroup, Observation, Planner
+from comet_opt.core.types import Person
+from comet_opt.models.profiles import RobotProfile
 from comet_opt.models.unicycle import Unicycle
-from comet_opt.params import require_positive
-from comet_opt.planners.base import Command, KnownGroup, Observation, Planner, RobotLimits
-from comet_opt.types import Person, RobotState
 
 from .crowd import build_crowd
 from .scenario import LinearCrowd, ReplayCrowd, Scenario, SocialForceCrowd
@@ -119,18 +120,18 @@ def scenario_groups(scenario: Scenario) -> tuple[KnownGroup, ...]:
     return tuple(out)
 
 
-def _apply_limits(cmd: Command, v: float, w: float, limits: RobotLimits, dt: float
+def _apply_limits(cmd: Command, v: float, w: float, limits: RobotProfile, dt: float
                   ) -> tuple[float, float]:
     """Accelerations ``(a, alpha)`` that move ``(v, w)`` towards the command within limits."""
-    vc = float(np.clip(cmd.v, limits.min_v, limits.max_v)) if math.isfinite(cmd.v) else 0.0
-    wc = float(np.clip(cmd.w, -limits.max_omega, limits.max_omega)) \
-        if math.isfinite(cmd.w) else 0.0
+    vc = float(np.clip(cmd.v, 0.0, limits.max_v)) if math.isfinite(cmd.v) else 0.0
+    wc = float(np.clip(cmd.omega, -limits.max_omega, limits.max_omega)) \
+        if math.isfinite(cmd.omega) else 0.0
     a = float(np.clip((vc - v) / dt, -limits.max_accel, limits.max_accel))
     alpha = float(np.clip((wc - w) / dt, -limits.max_alpha, limits.max_alpha))
     return a, alpha
 
 
-def run_trial(scenario: Scenario, planner: Planner, limits: RobotLimits,
+def run_trial(scenario: Scenario, planner: Planner, limits: RobotProfile,
               config: SimConfig | None = None, planner_name: str = "") -> Trajectory:
     """Run ``planner`` on ``scenario`` until the goal or the time limit.
 
@@ -158,16 +159,14 @@ def run_trial(scenario: Scenario, planner: Planner, limits: RobotLimits,
         d = np.hypot(P[:, 0] - x[0], P[:, 1] - x[1]) if P.size else np.zeros(0)
         seen = np.flatnonzero(np.isfinite(d) & (d <= cfg.sensor_range))
         people = tuple(Person(int(ids[i]), P[i], V[i]) for i in seen)
-        vel = [x[3] * math.cos(x[2]), x[3] * math.sin(x[2])]
-        robot = RobotState(x[:2], float(x[2]), vel, goal)
-        obs = Observation(k * dt, robot, float(x[3]), float(x[4]), people, groups,
-                          scenario.walls, dt)
+        obs = Observation(k * dt, x[:2], float(x[2]), float(x[3]), float(x[4]), goal, people,
+                          groups, scenario.walls, dt)
         cmd = planner.step(obs)
         a, alpha = _apply_limits(cmd, float(x[3]), float(x[4]), limits, dt)
         x = np.asarray(model.step(x, [a, alpha]), float)
-        x[3] = float(np.clip(x[3], limits.min_v, limits.max_v))
+        x[3] = float(np.clip(x[3], 0.0, limits.max_v))
         x[4] = float(np.clip(x[4], -limits.max_omega, limits.max_omega))
-        cmds.append((cmd.v, cmd.w))
+        cmds.append((cmd.v, cmd.omega))
         adm.append(bool(cmd.admissible))
         modes.append(cmd.mode)
         phis.append(float(cmd.phi))

@@ -21,7 +21,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from comet_opt.solvers.problem import wrap_angle
+from comet_opt.core.problem import wrap_angle
 
 __all__ = [
     "OdometryState", "time_to_seconds", "seconds_to_time", "yaw_from_quaternion",
@@ -237,7 +237,7 @@ def scene_markers(scene, trajectory: np.ndarray | None, frame_id: str, stamp: fl
 
     Parameters
     ----------
-    scene : comet_opt.planner.ScenePlan or None
+    scene : comet_opt.method.scene.ScenePlan or None
         Groups (``ns="groups"``: the members as spheres, coloured by cohesion level), their
         freezing zones (``ns="pfz"``: closed line strips in the level's colour, the fallback
         zone drawn thicker) and the CoMet target (``ns="target"``).

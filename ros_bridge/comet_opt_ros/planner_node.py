@@ -49,7 +49,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Bool
 from visualization_msgs.msg import MarkerArray
 
-from comet_opt.types import Person, RobotState
+from comet_opt.core.types import Person, RobotState
 
 from .conversions import (
     goal_from_pose,
@@ -69,18 +69,27 @@ __all__ = ["CometPlannerNode", "build_planner", "predict_path", "main"]
 
 def build_planner(settings: PlannerNodeSettings):
     """The library planner named by ``settings.planner``; errors name the parameter."""
-    from comet_opt.planners import PlannerContext, RobotLimits, make_planner
+    import dataclasses
+
+    from comet_opt.planners import PlannerContext, make_planner, planner_options
     from comet_opt.solvers import available_solvers
 
     solvers = available_solvers()
     if settings.solver not in solvers:
         raise SettingsError(f"solver: {settings.solver!r} is not available; available: "
                             f"{', '.join(solvers)}")
-    p = settings.profile
-    limits = RobotLimits(p.max_v, p.max_omega, p.max_accel, p.max_alpha, p.radius)
-    ctx = PlannerContext(limits, settings.period, settings.comet, settings.person_radius,
-                         options={"grouping": "perceived", "solver": settings.solver,
-                                  "max_deviation": settings.max_deviation})
+    # The node's parameters mapped onto the planner's options (one set of defaults): people
+    # from a PoseArray carry no groups (classified, SPEC §2); the RGB-D pipeline tracks them.
+    node_options = {"grouping": "auto" if settings.people_source == "rgbd" else "perceived",
+                    "solver": settings.solver, "max_deviation": settings.max_deviation}
+    try:
+        cls = planner_options(settings.planner)
+    except KeyError as exc:
+        raise SettingsError(f"planner: {exc.args[0] if exc.args else exc}") from None
+    names = {f.name for f in dataclasses.fields(cls)} if cls is not None else set()
+    ctx = PlannerContext(settings.profile, settings.period, settings.comet,
+                         settings.person_radius,
+                         options={k: v for k, v in node_options.items() if k in names})
     try:
         return make_planner(settings.planner, ctx)
     except KeyError as exc:
@@ -129,6 +138,7 @@ class CometPlannerNode(Node):
         self._odom_rx_wall: float | None = None
         self._goal: np.ndarray | None = None
         self._people: list[Person] = []
+        self._groups = None                  # tracked groups (RGB-D pipeline), else unknown
         self._people_rx: float | None = None
         self._people_stamp = 0.0
         self._last_cmd = (0.0, 0.0)
@@ -218,8 +228,9 @@ class CometPlannerNode(Node):
             people = self._tracker.step(stamp, positions_from_pose_array(msg))
         self._set_people(people, stamp)
 
-    def _set_people(self, people: list[Person], stamp: float) -> None:
+    def _set_people(self, people: list[Person], stamp: float, groups=None) -> None:
         self._people = people
+        self._groups = groups
         self._people_stamp = stamp
         self._people_rx = self._now()
 
@@ -255,7 +266,7 @@ class CometPlannerNode(Node):
     def _people_now(self, now: float) -> tuple[Person, ...]:
         """People moved to ``now`` with their walking vectors (constant velocity)."""
         dt = min(max(now - self._people_stamp, 0.0), self.settings.people_timeout)
-        return tuple(Person(p.id, p.position + p.velocity * dt, p.velocity)
+        return tuple(Person(p.id, p.position + p.velocity * dt, p.velocity, p.face, p.radius)
                      for p in self._people)
 
     def control_step(self) -> None:
@@ -287,7 +298,7 @@ class CometPlannerNode(Node):
         odom = self._odom
         to_goal = float(np.hypot(*(self._goal - odom.position)))
         if to_goal <= s.goal_tolerance:
-            lim = limit_command(0.0, 0.0, self._last_cmd, s.limits, s.period)
+            lim = limit_command(0.0, 0.0, self._last_cmd, s.profile, s.period, s.allow_reverse)
             self._publish(lim.v, lim.omega)
             if lim.v == 0.0 and lim.omega == 0.0:
                 self.get_logger().info(f"goal reached ({to_goal:.2f} m)")
@@ -299,13 +310,13 @@ class CometPlannerNode(Node):
 
         h = odom.heading
         v0, w0 = self._last_cmd
-        robot = RobotState(odom.position, h, [v0 * math.cos(h), v0 * math.sin(h)], self._goal)
         people = self._people_now(now)
-        obs = Observation(now, robot, v0, w0, people, dt=s.period)
+        obs = Observation(now, odom.position, h, v0, w0, self._goal, people, self._groups,
+                          dt=s.period)
         t0 = time.perf_counter()
         try:
             cmd = self.planner.step(obs)
-            v, omega, mode = float(cmd.v), float(cmd.w), str(cmd.mode)
+            v, omega, mode = float(cmd.v), float(cmd.omega), str(cmd.mode)
         except Exception as exc:  # noqa: BLE001 - any planner failure must stop the robot
             why = f"planner raised {type(exc).__name__}: {exc}"
             self.get_logger().error(f"stopping: {why}\n{traceback.format_exc(limit=3)}",
@@ -314,31 +325,22 @@ class CometPlannerNode(Node):
             self._status("error", f"stopped: {why}", {"state": "stopped", "reason": why})
             return
         solve_time = time.perf_counter() - t0
-        lim = limit_command(v, omega, self._last_cmd, s.limits, s.period)
+        lim = limit_command(v, omega, self._last_cmd, s.profile, s.period, s.allow_reverse)
         self._publish(lim.v, lim.omega)
         if self._marker_pub.get_subscription_count() > 0:
-            self._markers(robot, people, lim.v, lim.omega, now)
+            self._markers(obs.robot, lim.v, lim.omega, now)
         level = "ok" if getattr(cmd, "admissible", True) else "warn"
         self._status(level, f"driving: {mode}", {
             "state": "driving", "mode": mode, "phi": float(getattr(cmd, "phi", 0.0)),
             "solve_time_ms": 1e3 * solve_time, "clipped": lim.clipped, "to_goal": to_goal,
             "latency_ms": 1e3 * (time.perf_counter() - self._odom_rx_wall)})
 
-    def _markers(self, robot: RobotState, people: Sequence[Person], v: float, omega: float,
-                 now: float) -> None:
-        from comet_opt.planner import plan
-
-        s = self.settings
-        h = robot.heading
-        intended = RobotState(robot.position, h, [s.limits.max_v * math.cos(h),
-                                                  s.limits.max_v * math.sin(h)], robot.goal)
-        try:
-            scene = plan(intended, list(people), s.comet, s.solver)
-        except Exception as exc:  # noqa: BLE001 - visualisation never stops the robot
-            self.get_logger().warning(f"markers skipped: {exc}", throttle_duration_sec=5.0)
-            scene = None
-        path = predict_path(robot.position[0], robot.position[1], h, v, omega)
-        self._marker_pub.publish(scene_markers(scene, path, s.frame_id, now))
+    def _markers(self, robot: RobotState, v: float, omega: float, now: float) -> None:
+        """Markers of the scene plan the planner acted on this step (never recomputed, so
+        markers and command agree; None for planners without a deviation layer)."""
+        scene = getattr(self.planner, "scene", None)
+        path = predict_path(robot.position[0], robot.position[1], robot.heading, v, omega)
+        self._marker_pub.publish(scene_markers(scene, path, self.settings.frame_id, now))
 
     def stop_robot(self, reason: str = "shutdown", timeout: float = 0.5) -> None:
         """Publish a zero command and wait (up to ``timeout`` s) until subscribers have it."""

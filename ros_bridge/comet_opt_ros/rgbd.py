@@ -17,8 +17,6 @@ from collections.abc import Callable, Mapping
 import numpy as np
 from sensor_msgs.msg import CameraInfo, Image
 
-from comet_opt.types import Person
-
 from .conversions import (
     OdometryState,
     depth_to_metres,
@@ -71,11 +69,12 @@ class RGBDPeople:
     topics : mapping
         ``color_topic``, ``depth_topic`` and ``camera_info_topic``.
     deliver : callable
-        ``deliver(people, stamp)`` hands the people to the node.
+        ``deliver(people, stamp, groups)`` hands the people and their tracked groups
+        (:class:`~comet_opt.core.planning.KnownGroup`) to the node.
     """
 
     def __init__(self, node, topics: Mapping[str, str],
-                 deliver: Callable[[list[Person], float], None], max_skew: float = 0.1,
+                 deliver: Callable[..., None], max_skew: float = 0.1,
                  min_interval: float = 0.2) -> None:
         from rclpy.qos import qos_profile_sensor_data
 
@@ -119,4 +118,4 @@ class RGBDPeople:
                                            throttle_duration_sec=5.0)
             return
         self._last = t
-        self.deliver(list(out.people), t)
+        self.deliver(list(out.people), t, out.known_groups)

@@ -12,40 +12,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["CommandLimits", "LimitedCommand", "limit_command", "Watchdog", "EmergencyStopLatch"]
+from comet_opt.models.profiles import RobotProfile
 
-
-@dataclass(frozen=True)
-class CommandLimits:
-    """Speed and acceleration limits of the published commands (SI units, all > 0).
-
-    Attributes
-    ----------
-    max_v : float
-        ``|v| <= max_v`` (m/s).
-    max_omega : float
-        ``|omega| <= max_omega`` (rad/s).
-    max_accel : float
-        ``|v_k - v_{k-1}| <= max_accel * dt`` between consecutive commands (m/s^2).
-    max_alpha : float
-        ``|omega_k - omega_{k-1}| <= max_alpha * dt`` (rad/s^2).
-    allow_reverse : bool
-        Whether ``v < 0`` may be commanded (the TurtleBot cameras look forward: default no).
-    """
-
-    max_v: float
-    max_omega: float
-    max_accel: float
-    max_alpha: float
-    allow_reverse: bool = False
-
-    def __post_init__(self) -> None:
-        for name in ("max_v", "max_omega", "max_accel", "max_alpha"):
-            val = getattr(self, name)
-            if isinstance(val, bool) or not isinstance(val, (int, float)) or \
-                    not math.isfinite(val) or val <= 0:
-                raise ValueError(f"{name}: must be a finite number > 0, got {val!r}")
-            object.__setattr__(self, name, float(val))
+__all__ = ["LimitedCommand", "limit_command", "Watchdog", "EmergencyStopLatch"]
 
 
 @dataclass(frozen=True)
@@ -62,8 +31,14 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 
 def limit_command(v: float, omega: float, previous: tuple[float, float],
-                  limits: CommandLimits, dt: float) -> LimitedCommand:
+                  limits: RobotProfile, dt: float, allow_reverse: bool = False
+                  ) -> LimitedCommand:
     """Clip ``(v, omega)`` to the speed limits and to the acceleration limits from ``previous``.
+
+    ``limits`` is the robot's profile (the one robot model): ``|v| <= max_v`` (and
+    ``v >= -max_reverse`` when ``allow_reverse``, else ``v >= 0``: the TurtleBot cameras look
+    forward), ``|omega| <= max_omega``, and per command ``|v - v_prev| <= max_accel dt``,
+    ``|omega - omega_prev| <= max_alpha dt``.
 
     ``dt`` is the nominal command period (s): the acceleration bound is
     ``|v - v_prev| <= max_accel * dt`` per command, so it holds for consecutive commands
@@ -78,7 +53,7 @@ def limit_command(v: float, omega: float, previous: tuple[float, float],
     if not (math.isfinite(v) and math.isfinite(omega)):
         v, omega = 0.0, 0.0
         what.append("nan")
-    v_lo = -limits.max_v if limits.allow_reverse else 0.0
+    v_lo = -limits.max_reverse if allow_reverse else 0.0
     v_c = _clip(float(v), v_lo, limits.max_v)
     w_c = _clip(float(omega), -limits.max_omega, limits.max_omega)
     if v_c != v or w_c != omega:

@@ -14,11 +14,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from comet_opt.core.params import CometParams, ParamsError
 from comet_opt.models.profiles import CMD_TYPES, PROFILES, RobotProfile, get_profile
-from comet_opt.params import CometParams, ParamsError
+from comet_opt.planners.steering import DeviationOptions
 
-from .safety import CommandLimits
-from .tracking import TrackerSettings
+from .tracking import PoseTrackerSettings
 
 __all__ = ["SettingsError", "PlannerNodeSettings", "DEFAULTS", "PEOPLE_SOURCES", "TRIGGERS",
            "NODE_NAME", "flatten_ros_yaml", "declared_defaults"]
@@ -44,7 +44,8 @@ DEFAULTS: Mapping[str, Any] = {
     "allow_reverse": False,
     "planner": "dwa-comet",
     "solver": "exact",
-    "max_deviation": math.pi / 2,
+    # the planners' one default (comet_opt.planners.steering.DeviationOptions): 60 deg
+    "max_deviation": DeviationOptions().max_deviation,
     "person_radius": 0.3,
     "rate": 20.0,
     "trigger": "timer",
@@ -68,7 +69,7 @@ DEFAULTS: Mapping[str, Any] = {
 }
 
 _COMET_FIELDS = tuple(f.name for f in fields(CometParams))
-_TRACKER_FIELDS = tuple(f.name for f in fields(TrackerSettings))
+_TRACKER_FIELDS = tuple(f.name for f in fields(PoseTrackerSettings))
 
 
 def declared_defaults() -> dict[str, Any]:
@@ -78,7 +79,7 @@ def declared_defaults() -> dict[str, Any]:
     for name in _COMET_FIELDS:
         value = getattr(c, name)
         out[f"comet.{name}"] = value
-    t = TrackerSettings()
+    t = PoseTrackerSettings()
     for name in _TRACKER_FIELDS:
         out[f"tracker.{name}"] = getattr(t, name)
     return out
@@ -121,7 +122,7 @@ class PlannerNodeSettings:
     """Validated settings of the ``comet_planner`` node (``docs/ros.md`` lists each one)."""
 
     profile: RobotProfile
-    limits: CommandLimits
+    allow_reverse: bool
     robot_radius: float
     planner: str
     solver: str
@@ -139,8 +140,13 @@ class PlannerNodeSettings:
     people_timeout: float
     goal_tolerance: float
     comet: CometParams
-    tracker: TrackerSettings
+    tracker: PoseTrackerSettings
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def limits(self) -> RobotProfile:
+        """The command limits: the robot profile (the one robot model)."""
+        return self.profile
 
     @property
     def period(self) -> float:
@@ -190,11 +196,10 @@ class PlannerNodeSettings:
             prof["max_alpha"], prof["radius"],
             cmd_topic=cmd_topic or (base.cmd_topic if base else "/cmd_vel"),
             cmd_type=cmd_type or (base.cmd_type if base else "TwistStamped"),
+            max_reverse=min(base.max_reverse, prof["max_v"]) if base else 0.0,
             source=(base.source if base else "explicit node parameters")
             + ("; limits overridden by node parameters"
                if base and any(v > 0 for v in explicit.values()) else ""))
-        limits = CommandLimits(profile.max_v, profile.max_omega, profile.max_accel,
-                               profile.max_alpha, _bool(merged, "allow_reverse"))
 
         planner = _string(merged, "planner", allow_empty=False)
         solver = _string(merged, "solver", allow_empty=False)
@@ -213,11 +218,12 @@ class PlannerNodeSettings:
             raise SettingsError(str(exc)) from None
         tracker_values = {name: merged[f"tracker.{name}"] for name in _TRACKER_FIELDS}
         try:
-            tracker = TrackerSettings(**tracker_values)
+            tracker = PoseTrackerSettings(**tracker_values)
         except ValueError as exc:
             raise SettingsError(str(exc)) from None
         return cls(
-            profile=profile, limits=limits, robot_radius=profile.radius, planner=planner,
+            profile=profile, allow_reverse=_bool(merged, "allow_reverse"),
+            robot_radius=profile.radius, planner=planner,
             solver=solver, max_deviation=None if math.isinf(max_dev) else max_dev,
             person_radius=_number(merged, "person_radius", 0.0, strict=False), rate=rate,
             trigger=_string(merged, "trigger", TRIGGERS),

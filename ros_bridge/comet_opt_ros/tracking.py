@@ -27,13 +27,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from comet_opt.types import Person
+from comet_opt.core.types import Person
 
-__all__ = ["TrackerSettings", "PoseArrayTracker"]
+__all__ = ["PoseTrackerSettings", "PoseArrayTracker"]
 
 
 @dataclass(frozen=True)
-class TrackerSettings:
+class PoseTrackerSettings:
     """Settings of :class:`PoseArrayTracker` (module docstring).
 
     Attributes
@@ -95,7 +95,7 @@ class PoseArrayTracker:
     [(1, [0.5, 0.0]), (2, [0.0, 0.5])]
     """
 
-    settings: TrackerSettings = field(default_factory=TrackerSettings)
+    settings: PoseTrackerSettings = field(default_factory=PoseTrackerSettings)
     _tracks: list[_Track] = field(default_factory=list, init=False, repr=False)
     _next_id: int = field(default=1, init=False, repr=False)
     _last_t: float | None = field(default=None, init=False, repr=False)
@@ -156,3 +156,13 @@ class PoseArrayTracker:
             seen.append(tr)
         self._last_t = t
         return [Person(tr.id, tr.x.copy(), tr.v.copy()) for tr in sorted(seen, key=lambda r: r.id)]
+
+
+def __getattr__(name: str):
+    if name == "TrackerSettings":
+        import warnings
+
+        warnings.warn("TrackerSettings is renamed PoseTrackerSettings (0.2)", DeprecationWarning,
+                      stacklevel=2)
+        return PoseTrackerSettings
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -13,8 +13,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .params import CometParams
-from .types import Face, Group, Person
+from comet_opt.core.params import CometParams
+from comet_opt.core.types import Face, Group, Person
 
 __all__ = ["Cohesion", "proximity", "walking", "size", "interaction", "interacting",
            "face_angle", "cohesion_level", "group_cohesion"]

@@ -3,7 +3,7 @@
 Protocol (``docs/groups-eval.md``):
 
 1. The rule runs frame by frame on the recorded positions and velocities
-   (:class:`comet_opt.group_tracking.GroupTracker`, one ``step`` per annotated frame).
+   (:class:`comet_opt.method.group_tracking.GroupTracker`, one ``step`` per annotated frame).
 2. An evaluation *window* is either the whole sequence or a run of ``window`` consecutive
    annotated frames (15 by default, the scene length of the T-DANTE protocol). The people of a
    window are those seen in at least one of its frames. Truth: the labelled groups restricted to
@@ -38,9 +38,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .datasets import Trajectories
-from .group_tracking import GroupTracker, PersistenceSettings, components
-from .params import CometParams
+from comet_opt.core.params import CometParams
+from comet_opt.datasets import Trajectories
+from comet_opt.method.group_tracking import GroupTracker, PersistenceSettings, components
 
 __all__ = [
     "PRF",

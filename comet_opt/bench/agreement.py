@@ -32,12 +32,12 @@ from typing import Any
 import numpy as np
 import shapely
 
+from comet_opt.core.contracts import parse_deviation_problem
+from comet_opt.core.params import CometParams
+from comet_opt.core.types import Person, RobotState
 from comet_opt.solvers import DeviationProblem, DeviationResult, Zone, solve_deviation
 from comet_opt.solvers.exact import verify
 from comet_opt.solvers.programs import FAILURE_STATUSES
-
-from .params import CometParams
-from .types import Person, RobotState
 
 __all__ = ["ProblemCase", "ProblemSet", "random_cases", "adversarial_cases", "verify_suite",
            "CATEGORIES", "Agreement", "compare", "SolverSummary", "CrossCheck", "cross_check",
@@ -75,7 +75,7 @@ class ProblemCase:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> ProblemCase:
         return cls(str(data["name"]), str(data["category"]),
-                   DeviationProblem.from_json(data["problem"]))
+                   parse_deviation_problem(data["problem"]))
 
 
 @dataclass(frozen=True)
@@ -471,7 +471,7 @@ def cross_check(problems: Iterable[ProblemCase], solvers: Sequence[str], tol: fl
 # -- Proposition 1 on random scenes ---------------------------------------------------------
 @dataclass(frozen=True)
 class SceneCase:
-    """A scene for :func:`comet_opt.planner.plan`, serialisable as SPEC §6's scene JSON."""
+    """A scene for :func:`comet_opt.method.scene.plan`, serialisable as SPEC §6's scene JSON."""
 
     name: str
     robot: RobotState
@@ -498,7 +498,7 @@ class SceneCase:
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> SceneCase:
-        from .io import parse_scene
+        from comet_opt.core.contracts import parse_scene
 
         robot, people, params = parse_scene(data)
         return cls(str(data.get("name", "scene")), robot, tuple(people), params)
@@ -565,7 +565,8 @@ def check_scenes(scenes: Iterable[SceneCase], solver: str = "exact") -> Prop1Sum
     ``phi_1`` are in avoid mode; ``holds`` those where ``|phi_com| <= |phi_1|``. A
     counterexample keeps the scene JSON and the check.
     """
-    from .planner import check_proposition1, plan
+    from comet_opt.method.proposition1 import check_proposition1
+    from comet_opt.method.scene import plan
 
     n = premise = applicable = holds = lef_false = lef_app = 0
     counter = []

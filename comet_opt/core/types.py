@@ -10,7 +10,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Face", "Person", "RobotState", "Group", "as_vector"]
+__all__ = ["Face", "Person", "RobotState", "Group", "as_vector", "wrap_angle"]
+
+
+def wrap_angle(a):
+    """Wrap angles to (-pi, pi] (SPEC §1). Works on floats and arrays."""
+    w = np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
+    w = np.where(w == -np.pi, np.pi, w)
+    return float(w) if np.ndim(w) == 0 else w
 
 
 def as_vector(value, size: int, name: str) -> np.ndarray:
@@ -53,16 +60,24 @@ class Face:
 
 @dataclass(frozen=True)
 class Person:
-    """A pedestrian: ``id``, ground position ``p`` (m) and velocity ``v`` (m/s), optional face."""
+    """A pedestrian: ``id``, ground position ``p`` (m) and velocity ``v`` (m/s), optional face
+    and body radius (m; None: the planner's or simulator's default person radius)."""
 
     id: int
     position: np.ndarray
     velocity: np.ndarray
     face: Face | None = None
+    radius: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", as_vector(self.position, 2, "person.position"))
         object.__setattr__(self, "velocity", as_vector(self.velocity, 2, "person.velocity"))
+        if self.radius is not None:
+            r = self.radius
+            if isinstance(r, bool) or not isinstance(r, (int, float, np.floating, np.integer)) \
+                    or not (np.isfinite(r) and r > 0):
+                raise ValueError(f"person.radius: must be a finite number > 0, got {r!r}")
+            object.__setattr__(self, "radius", float(r))
 
     @property
     def speed(self) -> float:

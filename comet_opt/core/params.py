@@ -13,16 +13,14 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
+from .errors import ParamsError
+
 __all__ = ["CometParams", "ParamsError", "CONSTRAINT_MODES", "GROUP_RULES",
            "require_positive"]
 
 CONSTRAINT_MODES = ("endpoint", "path")
 #: Names of the group rules (SPEC §2); ``paper`` is eqs. 5-6 exactly.
 GROUP_RULES = ("paper", "heading", "persistent")
-
-
-class ParamsError(ValueError):
-    """A parameter is missing, of the wrong type or out of range; the message names it."""
 
 
 def require_positive(settings: Any, names: tuple[str, ...], where: str) -> None:

@@ -6,7 +6,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from comet_opt.freezing_zone import group_zone
+from comet_opt.core.params import CometParams
+from comet_opt.core.types import Group, Person
+from comet_opt.method.freezing_zone import group_zone
 from comet_opt.models import (
     PROFILES,
     RobotProfile,
@@ -17,8 +19,6 @@ from comet_opt.models import (
     predict_positions,
     predict_zones,
 )
-from comet_opt.params import CometParams
-from comet_opt.types import Group, Person
 
 PROFILE_DIR = __import__("pathlib").Path(__file__).resolve().parents[1] / "models" / "profiles"
 

@@ -17,10 +17,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from comet_opt.solvers.problem import Zone
-
-from .params import CometParams
-from .types import Group, Person, RobotState
+from comet_opt.core.params import CometParams
+from comet_opt.core.problem import Zone
+from comet_opt.core.types import Group, Person, RobotState
 
 __all__ = ["to_robot_frame", "rotate_to_robot_frame", "freezing_rule", "in_sensing_box",
            "potentially_freezing_people", "group_is_potentially_freezing",
@@ -112,21 +111,31 @@ def inflation_polygon(params: CometParams) -> np.ndarray:
     return np.stack([R * np.cos(a), R * np.sin(a)], axis=1)
 
 
-def inflate(points: np.ndarray, params: CometParams, cohesion: float | None = None) -> Zone:
-    """Minkowski sum of the convex hull of ``points`` with the inflation polygon, as a Zone."""
+def inflate(points: np.ndarray, params: CometParams, cohesion: float | None = None,
+            kind: str = "", members: Sequence[int] = (),
+            velocity: np.ndarray | None = None) -> Zone:
+    """Minkowski sum of the convex hull of ``points`` with the inflation polygon, as a Zone
+    (``kind``, ``members`` and ``velocity`` as :class:`~comet_opt.core.problem.Zone`)."""
     P = np.asarray(points, float).reshape(-1, 2)
     if params.inflation > 0:
         P = (P[:, None, :] + inflation_polygon(params)[None]).reshape(-1, 2)
-    return Zone(P, cohesion)
+    return Zone(P, cohesion, kind, tuple(members), velocity)
 
 
 def group_zone(group: Group, params: CometParams, cohesion: float | None = None) -> Zone:
-    """Eq. 14: the inflated convex hull of the group's predicted member positions."""
-    return inflate(predict_group(group, params.t_h), params, cohesion)
+    """Eq. 14: the inflated convex hull of the group's predicted member positions.
+
+    A group (two or more members) with a cohesion is a ``group`` zone, anyone else an
+    ``individual`` zone; the zone moves with the group's mean velocity ``v_avg`` (eq. 13).
+    """
+    kind = "group" if cohesion is not None else "individual"
+    return inflate(predict_group(group, params.t_h), params, cohesion, kind, group.ids,
+                   group.mean_velocity)
 
 
 def frozone_zone(pf_people: Sequence[Person], params: CometParams) -> Zone | None:
     """Eq. 1: the inflated hull of all potentially freezing people's predicted positions."""
     if not pf_people:
         return None
-    return inflate(predict_people(pf_people, params.t_h), params, None)
+    return inflate(predict_people(pf_people, params.t_h), params, None, "frozone",
+                   [p.id for p in pf_people])

@@ -17,38 +17,20 @@ import numpy as np
 import shapely
 from shapely.geometry import MultiPoint, Polygon
 
+from .errors import CometOptError, ProblemError, SolverError, SolverNotFound
+from .types import wrap_angle
+
 __all__ = [
     "CometOptError", "ProblemError", "SolverError", "SolverNotFound",
-    "Zone", "DeviationProblem", "DeviationResult", "MODES", "wrap_angle",
+    "Zone", "DeviationProblem", "DeviationResult", "MODES", "ZONE_KINDS", "wrap_angle",
 ]
 
 MODES = ("free", "avoid", "fallback", "infeasible")
-
-
-class CometOptError(Exception):
-    """Base class of the library's own errors."""
-
-
-class ProblemError(CometOptError, ValueError):
-    """The problem is malformed; the message names the offending field."""
-
-
-class SolverError(CometOptError):
-    """A backend failed in a way that cannot be reported as a result status."""
-
-
-class SolverNotFound(CometOptError, KeyError):
-    """The requested solver is unknown or its backend is not installed."""
-
-    def __str__(self) -> str:  # KeyError quotes its message; keep it readable.
-        return str(self.args[0]) if self.args else ""
-
-
-def wrap_angle(a):
-    """Wrap angles to (-pi, pi] (SPEC §1). Works on floats and arrays."""
-    w = np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
-    w = np.where(w == -np.pi, np.pi, w)
-    return float(w) if np.ndim(w) == 0 else w
+#: What a zone stands for (named, never positional): a group's PFZ (eq. 14, a fallback
+#: candidate), an individual's PFZ, Frozone's PFZ of all potentially freezing people (eq. 1), a
+#: static wall, or one of the two half-planes beyond the deviation limit (``cone``). Only
+#: ``group`` zones carry a cohesion; solvers read nothing but the geometry and the cohesion.
+ZONE_KINDS = ("group", "individual", "frozone", "wall", "cone")
 
 
 @dataclass(frozen=True)
@@ -62,6 +44,14 @@ class Zone:
     cohesion : float or None
         ``C_tot`` of the zone's group; ``None`` marks an individual's zone, which is never a
         fallback candidate.
+    kind : str, optional
+        What the zone stands for (:data:`ZONE_KINDS`); default ``group`` when a cohesion is
+        given, else ``individual``. Only ``group`` zones carry a cohesion.
+    members : tuple of int
+        Ids of the people whose zone it is (empty for walls and cone limits).
+    velocity : array_like (2,), optional
+        How the zone moves (m/s): a group's mean walking vector ``v_avg`` (eq. 13), zero for
+        walls and cone limits; None when undefined (Frozone's zone of people walking apart).
 
     The hull is stored counter-clockwise in ``vertices``; ``A`` (unit outward normals) and ``b``
     describe it as ``{z : A z <= b}``, its interior as ``A z < b``. A hull with no area (a
@@ -70,6 +60,9 @@ class Zone:
 
     polygon: np.ndarray
     cohesion: float | None = None
+    kind: str = ""
+    members: tuple[int, ...] = ()
+    velocity: np.ndarray | None = field(default=None, repr=False)
     vertices: np.ndarray = field(init=False, repr=False)
     A: np.ndarray = field(init=False, repr=False)
     b: np.ndarray = field(init=False, repr=False)
@@ -89,6 +82,17 @@ class Zone:
                     not math.isfinite(c):
                 raise ProblemError("cohesion: must be a finite number or null")
             object.__setattr__(self, "cohesion", float(c))
+        kind = self.kind or ("group" if self.cohesion is not None else "individual")
+        if kind not in ZONE_KINDS:
+            raise ProblemError(f"kind: must be one of {ZONE_KINDS}, got {kind!r}")
+        if (kind == "group") != (self.cohesion is not None):
+            raise ProblemError("cohesion: a group zone has a cohesion, other kinds have none"
+                               f" (kind {kind!r}, cohesion {self.cohesion!r})")
+        object.__setattr__(self, "kind", kind)
+        object.__setattr__(self, "members", tuple(int(i) for i in self.members))
+        if self.velocity is not None:
+            vel = _vec2(self.velocity, "velocity")
+            object.__setattr__(self, "velocity", vel)
         pts.setflags(write=False)
         object.__setattr__(self, "polygon", pts)
         hull = MultiPoint([tuple(p) for p in pts]).convex_hull
@@ -120,7 +124,8 @@ class Zone:
         return MultiPoint([tuple(p) for p in self.vertices]).convex_hull
 
     def to_json(self) -> dict[str, Any]:
-        return {"polygon": self.vertices.tolist(), "cohesion": self.cohesion}
+        return {"polygon": self.vertices.tolist(), "cohesion": self.cohesion, "kind": self.kind,
+                "members": list(self.members)}
 
 
 def _vec2(value, name: str) -> np.ndarray:
@@ -261,13 +266,6 @@ class DeviationProblem:
             "fallback_max_cohesion": (None if math.isinf(self.fallback_max_cohesion)
                                       else self.fallback_max_cohesion),
         }
-
-    @classmethod
-    def from_json(cls, data: Any) -> DeviationProblem:
-        """Parse the JSON contract of SPEC §6; errors name the field."""
-        from comet_opt.io import parse_deviation_problem
-
-        return parse_deviation_problem(data)
 
 
 @dataclass

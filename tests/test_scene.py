@@ -10,8 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from comet_opt import CometParams, Person, RobotState
-from comet_opt.planner import check_proposition1, frozone_deviation, plan
-from comet_opt.scenes import example_scene, random_scene
+from comet_opt.method.examples import example_scene, random_scene
+from comet_opt.method.frozone import frozone_deviation
+from comet_opt.method.proposition1 import check_proposition1
+from comet_opt.method.scene import plan
 
 ROBOT = RobotState([0, 0], 0.0, [1, 0], [10, 0])
 

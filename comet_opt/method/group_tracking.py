@@ -1,15 +1,15 @@
 """Group rules that need state across frames: persistence over a time window (SPEC §2 variants).
 
 The per-frame rules (``paper``: eqs. 5-6; ``heading``: plus a heading bound) live in
-:mod:`comet_opt.groups`. A single frame of noisy positions and velocities links pairs that merely
-pass each other and splits real groups for a frame when one member swerves. The ``persistent``
-rule smooths the per-frame pair decisions over a sliding window: a pair is linked at time ``t``
-when the per-frame rule linked it in at least ``min_fraction`` of the last ``window`` frames in
-which both were seen (the current frame included). Groups are then the connected components of
-the linked pairs among the people present now.
+:mod:`comet_opt.method.groups`. A single frame of noisy positions and velocities links pairs
+that merely pass each other and splits real groups for a frame when one member swerves. The
+``persistent`` rule smooths the per-frame pair decisions over a sliding window: a pair is
+linked at time ``t`` when the per-frame rule linked it in at least ``min_fraction`` of the last
+``window`` frames in which both were seen (the current frame included). Groups are then the
+connected components of the linked pairs among the people present now.
 
 :class:`GroupTracker` gives every rule the same ``step(people) -> Grouping`` interface, so that the
-evaluation (:mod:`comet_opt.group_eval`) and the perception pipeline treat stateless and
+evaluation (:mod:`comet_opt.evaluation.groups`) and the perception pipeline treat stateless and
 stateful rules alike.
 """
 
@@ -19,9 +19,10 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from comet_opt.core.params import CometParams
+from comet_opt.core.types import Person
+
 from .groups import Grouping, classify_groups
-from .params import CometParams
-from .types import Person
 
 __all__ = ["PersistenceSettings", "GroupTracker", "components"]
 
@@ -91,9 +92,10 @@ def components(ids: Sequence[int], links: Sequence[tuple[int, int]]) -> Grouping
 class GroupTracker:
     """The group rule ``params.rule`` as a stepper: ``step(people) -> Grouping``.
 
-    ``paper`` and ``heading`` are stateless and call :func:`comet_opt.groups.classify_groups`
-    each frame. ``persistent`` calls it with ``settings.base_rule`` and smooths its pair
-    decisions over the last ``settings.window`` co-observations (module docstring).
+    ``paper`` and ``heading`` are stateless and call
+    :func:`comet_opt.method.groups.classify_groups` each frame. ``persistent`` calls it with
+    ``settings.base_rule`` and smooths its pair decisions over the last ``settings.window``
+    co-observations (module docstring).
     """
 
     def __init__(self, params: CometParams, settings: PersistenceSettings | None = None) -> None:

@@ -10,7 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from comet_opt import CometParams, Face, Group, Person, RobotState
-from comet_opt.cohesion import (
+from comet_opt.core.params import ParamsError
+from comet_opt.method.cohesion import (
     cohesion_level,
     face_angle,
     group_cohesion,
@@ -18,7 +19,7 @@ from comet_opt.cohesion import (
     interaction,
     proximity,
 )
-from comet_opt.freezing_zone import (
+from comet_opt.method.freezing_zone import (
     frozone_zone,
     group_is_potentially_freezing,
     group_zone,
@@ -27,8 +28,7 @@ from comet_opt.freezing_zone import (
     potentially_freezing_people,
     to_robot_frame,
 )
-from comet_opt.groups import classify_groups, compatible
-from comet_opt.params import ParamsError
+from comet_opt.method.groups import classify_groups, compatible
 
 P = CometParams()
 

@@ -9,16 +9,12 @@ from typing import Any
 
 import numpy as np
 
-from comet_opt.solvers.problem import DeviationProblem, ProblemError, Zone
-
-from .params import CometParams, ParamsError
+from .errors import InputError, ParamsError, ProblemError
+from .params import CometParams
+from .problem import DeviationProblem, Zone
 from .types import Face, Person, RobotState
 
 __all__ = ["InputError", "load_json", "parse_deviation_problem", "parse_scene"]
-
-
-class InputError(ValueError):
-    """Bad input in a JSON file; the message names the field."""
 
 
 def load_json(path: str | Path) -> Any:

@@ -7,15 +7,15 @@ from importlib import resources
 
 import numpy as np
 
-from .params import CometParams
-from .types import Face, Person, RobotState
+from comet_opt.core.params import CometParams
+from comet_opt.core.types import Face, Person, RobotState
 
 __all__ = ["example_scene", "random_scene", "scene_to_json"]
 
 
 def example_scene() -> tuple[RobotState, list[Person], CometParams]:
     """The built-in worked example (``comet_opt/data/example_scene.json``)."""
-    from .io import parse_scene
+    from comet_opt.core.contracts import parse_scene
 
     text = resources.files("comet_opt").joinpath("data/example_scene.json").read_text()
     return parse_scene(json.loads(text))

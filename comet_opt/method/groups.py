@@ -13,7 +13,7 @@ Rules (``params.rule``):
 * ``heading`` — ``paper`` plus a bound on the heading difference of moving pairs,
   ``|angle(v_i, v_j)| <= max_heading_diff``.
 
-* ``persistent`` — needs state across frames: :class:`comet_opt.group_tracking.GroupTracker`
+* ``persistent`` — needs state across frames: :class:`comet_opt.method.group_tracking.GroupTracker`
   smooths the per-frame ``heading`` decisions over a window. Called on one frame,
   :func:`classify_groups` applies its per-frame base rule, ``heading``.
 """
@@ -27,8 +27,8 @@ import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
-from .params import CometParams
-from .types import Group, Person
+from comet_opt.core.params import CometParams
+from comet_opt.core.types import Group, Person
 
 __all__ = ["Grouping", "compatibility_distances", "compatible", "classify_groups"]
 
