@@ -18,6 +18,7 @@ no sampling. Ties: smaller ``|phi|``, then ``phi > 0`` (SPEC §6).
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import time
 from dataclasses import dataclass, field
@@ -28,8 +29,8 @@ import shapely
 
 from comet_opt.core.problem import DeviationProblem, DeviationResult, wrap_angle
 
-__all__ = ["solve", "Certificate", "Verification", "verify", "blocked_mask", "inside_mask",
-           "cut_angles", "PackedZones"]
+__all__ = ["solve", "solve_reference", "Certificate", "Verification", "verify", "blocked_mask",
+           "inside_mask", "cut_angles", "merge_cuts", "PackedZones"]
 
 _TWO_PI = 2.0 * math.pi
 _PHI0 = np.zeros(1)
@@ -37,7 +38,13 @@ _PHI0 = np.zeros(1)
 
 @dataclass(frozen=True)
 class PackedZones:
-    """All edges of all zones with interior, stacked for vectorised tests."""
+    """All edges of all zones with interior, stacked for vectorised tests.
+
+    ``bl`` and ``Vl`` are relative to the robot position ``c``: every decision is made in
+    coordinates centred on the robot, so its rounding does not grow with ``|c|`` beyond the
+    rounding of the inputs themselves. ``edges`` and ``table`` hold the same numbers in the
+    layout of the compiled kernel (:mod:`comet_opt.solvers.exact_numba`).
+    """
 
     A: np.ndarray        # (E, 2) unit outward normals
     b: np.ndarray        # (E,)
@@ -45,13 +52,18 @@ class PackedZones:
     W: np.ndarray        # (E, 2) edge end vertices
     starts: np.ndarray   # (K,) first edge of each packed zone
     index: np.ndarray    # (K,) zone index in the problem
+    bl: np.ndarray       # (E,) offsets relative to c: n_i . (V_i - c)
+    Vl: np.ndarray       # (E, 2) V - c
+    edges: np.ndarray    # (E, 6) [n_x, n_y, V_x, V_y, W_x, W_y]
+    table: np.ndarray    # (K, 3) [first edge, edge count, cohesion (nan: none)]
 
     @cached_property
     def polar(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Per edge: normal angle ``beta``, unit tangent ``T`` (CCW), ``T . V`` and length."""
+        """Per edge: normal angle ``beta``, unit tangent ``T`` (CCW), ``T . (V - c)`` and
+        length."""
         beta = np.arctan2(self.A[:, 1], self.A[:, 0])
         T = np.stack([-self.A[:, 1], self.A[:, 0]], axis=1)
-        tV = np.einsum("ij,ij->i", T, self.V)
+        tV = np.einsum("ij,ij->i", T, self.Vl)
         L = np.hypot(self.W[:, 0] - self.V[:, 0], self.W[:, 1] - self.V[:, 1])
         return beta, T, tV, L
 
@@ -60,133 +72,186 @@ class PackedZones:
         cached = problem.__dict__.get("_packed")
         if cached is not None:
             return cached
-        A, b, V, W, starts, index = [], [], [], [], [], []
+        A, V, starts, index, table = [], [], [], [], []
         n = 0
         for k, z in enumerate(problem.zones):
             if not z.has_interior:
                 continue
+            m = z.A.shape[0]
             starts.append(n)
             index.append(k)
+            table.append((n, m, np.nan if z.cohesion is None else z.cohesion))
             A.append(z.A)
-            b.append(z.b)
             V.append(z.vertices)
-            W.append(np.roll(z.vertices, -1, axis=0))
-            n += z.A.shape[0]
+            n += m
         if n:
-            packed = cls(np.concatenate(A), np.concatenate(b), np.concatenate(V),
-                         np.concatenate(W), np.asarray(starts), np.asarray(index))
+            A_ = np.concatenate(A)
+            V_ = np.concatenate(V)
+            st = np.asarray(starts)
+            nxt = np.arange(1, n + 1)
+            ends = np.append(st[1:], n)
+            nxt[ends - 1] = st                                  # W_i = V_{i+1} within a zone
+            W_ = V_[nxt]
+            Vl = V_ - problem.position
+            edges = np.ascontiguousarray(np.concatenate([A_, V_, W_], axis=1))
+            packed = cls(A_, np.concatenate([problem.zones[k].b for k in index]), V_, W_, st,
+                         np.asarray(index), np.einsum("ij,ij->i", A_, Vl), Vl, edges,
+                         np.asarray(table, dtype=float).reshape(-1, 3))
         else:
             e = np.zeros((0, 2))
-            packed = cls(e, np.zeros(0), e, e, np.zeros(0, int), np.zeros(0, int))
+            packed = cls(e, np.zeros(0), e, e, np.zeros(0, int), np.zeros(0, int), np.zeros(0),
+                         e, np.zeros((0, 6)), np.zeros((0, 3)))
         object.__setattr__(problem, "_packed", packed)  # frozen dataclass: cache by hand
         return packed
 
 
 def _tol(problem: DeviationProblem) -> float:
-    return 1e-9 * problem.scale
+    return problem.tolerance
 
 
 def cut_angles(problem: DeviationProblem, packed: PackedZones | None = None) -> np.ndarray:
     """All cut angles as deviations ``phi`` (unsorted, possibly repeated, in [-pi, pi)).
 
-    Edge ``i`` (unit outward normal ``n_i = (cos beta_i, sin beta_i)``, offset ``b_i``) meets the
-    circle where ``n_i . (c + r u(psi)) = b_i``, i.e. ``psi = beta_i +- arccos(s_i)`` with
-    ``s_i = (b_i - n_i . c) / r``; such a point lies on the edge when its coordinate along the
-    edge, ``T_i . (c - V_i) +- r sqrt(1 - s_i^2)``, is in ``[0, L_i]``.
+    Edge ``i`` (unit outward normal ``n_i = (cos beta_i, sin beta_i)``, offset
+    ``b'_i = n_i . (V_i - c)`` from the robot) meets the circle where
+    ``n_i . r u(psi) = b'_i``, i.e. ``psi = beta_i +- arccos(s_i)`` with ``s_i = b'_i / r``; such
+    a point lies on the edge when its coordinate along the edge, ``-T_i . (V_i - c) +- r
+    sqrt(1 - s_i^2)``, is in ``[0, L_i]`` (both within the problem's tolerance: an extra
+    candidate costs one test, a missing one could cost optimality).
     """
     pz = PackedZones.of(problem) if packed is None else packed
     if pz.A.shape[0] == 0:
         return np.zeros(0)
-    beta, T, tV, L = pz.polar
-    c = problem.position
+    beta, _, tV, L = pz.polar
     r = problem.radius
-    s = (pz.b - pz.A @ c) / r
-    hit = np.abs(s) <= 1.0
+    tol = problem.tolerance
+    s = pz.bl / r
+    hit = np.abs(s) <= 1.0 + tol / r
     ac = np.arccos(np.clip(s, -1.0, 1.0))
     w = r * np.sqrt(np.maximum(1.0 - s * s, 0.0))
-    tc = T @ c - tV
+    tc = -tV
     tp = tc + w
     tn = tc - w
-    ok = np.concatenate([hit & (tp >= -1e-12) & (tp <= L + 1e-12),
-                         hit & (tn >= -1e-12) & (tn <= L + 1e-12)])
+    ok = np.concatenate([hit & (tp >= -tol) & (tp <= L + tol),
+                         hit & (tn >= -tol) & (tn <= L + tol)])
     parts = [np.concatenate([beta + ac, beta - ac])[ok]]
     if problem.constraint == "path":
-        rx = pz.V[:, 0] - c[0]
-        ry = pz.V[:, 1] - c[1]
+        rx = pz.Vl[:, 0]
+        ry = pz.Vl[:, 1]
         d2 = rx * rx + ry * ry
-        inside = (d2 <= r * r * (1 + 1e-12)) & (d2 > 1e-24)
+        inside = (d2 <= (r + tol) * (r + tol)) & (d2 > tol * tol)
         parts.append(np.arctan2(ry[inside], rx[inside]))
     ang = np.concatenate(parts) if len(parts) > 1 else parts[0]
     return (ang - (problem.heading - math.pi)) % _TWO_PI - math.pi
 
 
+def merge_cuts(angles: np.ndarray, atol: float) -> np.ndarray:
+    """Sorted cut deviations in (-pi, pi], merged within ``atol`` (rad).
+
+    Cuts closer than ``atol`` (also across pi) are one cut, the first of their run: a cut
+    shared by two zones and computed from two edges a few ulps apart stays one cut on every
+    CPU.
+    """
+    a = np.sort(wrap_angle(np.asarray(angles, dtype=float)))
+    if a.size < 2:
+        return a
+    keep = np.ones(a.size, dtype=bool)
+    keep[1:] = np.diff(a) > atol
+    if a[0] + _TWO_PI - a[-1] <= atol:                 # the first run continues the last
+        keep[0] = False
+        if not keep.any():
+            keep[-1] = True
+    return a[keep]
+
+
+def _directions(problem: DeviationProblem, phi: np.ndarray) -> np.ndarray:
+    a = problem.heading + np.asarray(phi, dtype=float)
+    return np.stack([np.cos(a), np.sin(a)])                         # (2, T)
+
+
 def blocked_mask(problem: DeviationProblem, phi: np.ndarray,
                  packed: PackedZones | None = None) -> np.ndarray:
-    """``(K, T)`` booleans: packed zone ``k`` blocks deviation ``phi[t]`` in the problem's mode."""
+    """``(K, T)`` booleans: packed zone ``k`` blocks deviation ``phi[t]`` in the problem's mode.
+
+    With ``tol`` the problem's tolerance and ``b'`` the offsets from the robot: ``endpoint``
+    blocks when ``max_i (n_i . r u - b'_i) < -tol`` (deeper than ``tol`` inside); ``path``
+    when some ``s`` in ``[0, r]`` has ``s n_i . u < b'_i - tol`` for every edge (the segment
+    meets the zone shrunk by ``tol``). Endpoint-blocked implies path-blocked.
+    """
     pz = PackedZones.of(problem) if packed is None else packed
-    phi = np.asarray(phi, dtype=float)
-    tol = _tol(problem)
+    phi = np.atleast_1d(np.asarray(phi, dtype=float))
+    tol = problem.tolerance
     if pz.A.shape[0] == 0:
         return np.zeros((0, phi.size), dtype=bool)
+    den = pz.A @ _directions(problem, phi)                            # (E, T)
+    r = problem.radius
     if problem.constraint == "endpoint":
-        a = phi + problem.heading
-        r = problem.radius
-        P = np.empty((2, phi.size))
-        P[0] = problem.position[0] + r * np.cos(a)
-        P[1] = problem.position[1] + r * np.sin(a)
-        S = pz.A @ P - pz.b[:, None]                                  # (E, T)
+        S = r * den - pz.bl[:, None]
         return np.maximum.reduceat(S, pz.starts, axis=0) < -tol
-    # path: does the segment c + s u, s in [0, r], meet the open zone?
-    a = problem.heading + phi
-    U = np.stack([np.cos(a), np.sin(a)])                              # (2, T)
-    num = (pz.b - pz.A @ problem.position)[:, None]                   # (E, 1)
-    den = pz.A @ U                                                    # (E, T)
+    # path: the interval of s in [0, r] where the segment is inside the shrunk zone
+    num = (pz.bl - tol)[:, None]                                      # (E, 1)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = num / den
-    tiny = 1e-15
-    upper = np.where(den > tiny, ratio, np.inf)
-    lower = np.where(den < -tiny, ratio, -np.inf)
-    bad = (np.abs(den) <= tiny) & (num <= tol)
-    U_ = np.minimum(np.minimum.reduceat(upper, pz.starts, axis=0), problem.radius)
-    L_ = np.maximum(np.maximum.reduceat(lower, pz.starts, axis=0), 0.0)
+    upper = np.where(den > 0.0, ratio, np.inf)
+    lower = np.where(den < 0.0, ratio, -np.inf)
+    bad = (den == 0.0) & (num <= 0.0)
+    hi = np.minimum(np.minimum.reduceat(upper, pz.starts, axis=0), r)
+    lo = np.maximum(np.maximum.reduceat(lower, pz.starts, axis=0), 0.0)
     bad_ = np.logical_or.reduceat(bad, pz.starts, axis=0)
-    return (U_ - L_ > tol) & ~bad_
+    return (lo < hi) & ~bad_
 
 
 def inside_mask(problem: DeviationProblem, phi: np.ndarray,
                 packed: PackedZones | None = None) -> np.ndarray:
-    """``(K, T)`` booleans: ``p(phi[t])`` lies in the closed packed zone ``k``."""
+    """``(K, T)`` booleans: ``p(phi[t])`` lies in the closed packed zone ``k`` (within the
+    problem's tolerance)."""
     pz = PackedZones.of(problem) if packed is None else packed
+    phi = np.atleast_1d(np.asarray(phi, dtype=float))
     if pz.A.shape[0] == 0:
-        return np.zeros((0, np.size(phi)), dtype=bool)
-    P = problem.point(np.asarray(phi, dtype=float))
-    S = pz.A @ P.T - pz.b[:, None]
-    return np.maximum.reduceat(S, pz.starts, axis=0) <= _tol(problem)
+        return np.zeros((0, phi.size), dtype=bool)
+    S = problem.radius * (pz.A @ _directions(problem, phi)) - pz.bl[:, None]
+    return np.maximum.reduceat(S, pz.starts, axis=0) <= problem.tolerance
+
+
+def _wrap_pi(x: np.ndarray) -> np.ndarray:
+    """Wrap to (-pi, pi] (as :func:`wrap_angle`, arrays only)."""
+    w = (x + math.pi) % _TWO_PI - math.pi
+    return np.where(w == -math.pi, math.pi, w)
 
 
 def _pick(problem: DeviationProblem, phis: np.ndarray, ok: np.ndarray) -> int | None:
-    """Index of the best admissible candidate, with SPEC §6 tie-breaking."""
+    """Index of the best admissible candidate, with SPEC §6 tie-breaking.
+
+    Within the problem's angular tolerance ``atol``: nearest the goal direction; among those
+    within ``atol`` of the nearest, the smaller ``|phi|`` (within ``atol``), then ``phi > 0``;
+    what is still tied goes to the nearest the goal, then the lowest index.
+    """
     g = problem.goal_phi
+    atol = problem.angle_tolerance
     if g is None:
         dist = np.where(ok, 0.0, np.inf)
     else:
         dist = np.where(ok, np.abs((phis - g + math.pi) % _TWO_PI - math.pi), np.inf)
-    i = int(np.argmin(dist))
-    best = dist[i]
+    best = float(np.min(dist)) if dist.size else math.inf
     if not math.isfinite(best):
         return None
-    near = np.flatnonzero(dist <= best + 1e-12)
-    if near.size == 1:
-        return i
-    sc = phis[near]
-    mag = np.round(np.abs((sc + math.pi) % _TWO_PI - math.pi), 12)
-    # smaller |phi| first, then phi > 0
-    order = np.lexsort((sc <= 0, mag))
-    return int(near[order[0]])
+    near = dist <= best + atol
+    w = _wrap_pi(phis)
+    mag = np.abs(w)
+    near &= mag <= float(np.min(mag[near])) + atol
+    pos = near & (w > 0.0)
+    if pos.any():
+        near = pos
+    return int(np.argmin(np.where(near, dist, np.inf)))
 
 
-def solve(problem: DeviationProblem) -> DeviationResult:
-    """Solve the deviation problem exactly (SPEC §6 modes, tried in order)."""
+def solve_reference(problem: DeviationProblem) -> DeviationResult:
+    """Solve the deviation problem exactly with numpy (SPEC §6 modes, tried in order).
+
+    The reference implementation: :func:`solve` runs the compiled kernel of
+    :mod:`comet_opt.solvers.exact_numba` when numba is installed, and is tested against this
+    one (same modes and zones, angles within 1e-12).
+    """
     t0 = time.perf_counter()
     pz = PackedZones.of(problem)
     if not blocked_mask(problem, _PHI0, pz).any():          # mode free: no cut needed
@@ -202,38 +267,66 @@ def solve(problem: DeviationProblem) -> DeviationResult:
     blocked = blocked_mask(problem, phis, pz)                        # (K, T)
     any_blocked = blocked.any(axis=0)
     mode, zone = "infeasible", None
-    best = None
-    if not any_blocked[0]:
-        mode, best = "free", 0
+    best = _pick(problem, phis, ~any_blocked)
+    if best is not None:
+        mode = "avoid"
     else:
-        best = _pick(problem, phis, ~any_blocked)
-        if best is not None:
-            mode = "avoid"
-        else:
-            order = problem.fallback_order()
-            if order:
-                inside = inside_mask(problem, phis, pz)
-                pos = {int(k): i for i, k in enumerate(pz.index)}
-                for m in order:
-                    i = pos[m]
-                    others = np.delete(blocked, i, axis=0).any(axis=0)
-                    best = _pick(problem, phis, inside[i] & ~others)
-                    if best is not None:
-                        mode, zone = "fallback", m
-                        break
-    cert = Certificate(problem, cuts)
-    dt = time.perf_counter() - t0
-    if mode == "infeasible":
-        return DeviationResult("infeasible", None, None, None, None, cert, solve_time=dt,
-                               status="infeasible")
-    phi = float(phis[best])
+        order = problem.fallback_order()
+        if order:
+            inside = inside_mask(problem, phis, pz)
+            pos = {int(k): i for i, k in enumerate(pz.index)}
+            for m in order:
+                i = pos[m]
+                others = np.delete(blocked, i, axis=0).any(axis=0)
+                best = _pick(problem, phis, inside[i] & ~others)
+                if best is not None:
+                    mode, zone = "fallback", m
+                    break
+    return _result(problem, mode, None if best is None else float(phis[best]), zone,
+                   Certificate(problem, cuts), t0)
+
+
+def _result(problem: DeviationProblem, mode: str, phi: float | None, zone: int | None,
+            cert: Certificate, t0: float, solver: str = "exact") -> DeviationResult:
+    if mode == "infeasible" or phi is None:
+        return DeviationResult("infeasible", None, None, None, None, cert, solver=solver,
+                               solve_time=time.perf_counter() - t0, status="infeasible")
     phi = math.pi if phi <= -math.pi else phi
     a = problem.heading + phi
     r = problem.radius
     tx = problem.position[0] + r * math.cos(a)
     ty = problem.position[1] + r * math.sin(a)
     obj = math.hypot(tx - problem.goal[0], ty - problem.goal[1])
-    return DeviationResult(mode, phi, np.array([tx, ty]), zone, obj, cert, solve_time=dt)
+    return DeviationResult(mode, phi, np.array([tx, ty]), zone, obj, cert, solver=solver,
+                           solve_time=time.perf_counter() - t0)
+
+
+def solve(problem: DeviationProblem) -> DeviationResult:
+    """Solve the deviation problem exactly (SPEC §6 modes, tried in order).
+
+    Runs the compiled kernel (:mod:`comet_opt.solvers.exact_numba`, extra ``[fast]``) when
+    numba is installed, else :func:`solve_reference`; both give the same modes, zones and
+    certificate, angles within 1e-12.
+    """
+    kernel = _kernel()
+    if kernel is None:
+        return solve_reference(problem)
+    return kernel(problem)
+
+
+_KERNEL: list = []
+
+
+def _kernel():
+    """The compiled solve, or None when numba is missing (imported once, on first use)."""
+    if not _KERNEL:
+        fn = None
+        if importlib.util.find_spec("numba") is not None:
+            from . import exact_numba
+
+            fn = exact_numba.make_solver(PackedZones.of, Certificate, _result)
+        _KERNEL.append(fn)
+    return _KERNEL[0]
 
 
 @dataclass
@@ -250,11 +343,12 @@ class Certificate:
 
     @cached_property
     def cuts(self) -> np.ndarray:
-        """Sorted, de-duplicated cut deviations in (-pi, pi] (computed on first access)."""
+        """Sorted cut deviations in (-pi, pi], merged within the problem's angular tolerance
+        (:func:`merge_cuts`; computed on first access)."""
         raw = cut_angles(self.problem) if self.raw_cuts is None else self.raw_cuts
         if raw.size == 0:
             return raw
-        return np.unique(np.round(wrap_angle(raw), 15))
+        return merge_cuts(raw, self.problem.angle_tolerance)
 
     @cached_property
     def _arcs(self):
@@ -364,6 +458,147 @@ def _shapely_inside(problem: DeviationProblem, k: int, phi: np.ndarray, tol: flo
     return shapely.contains_xy(grown, pts[:, 0], pts[:, 1])
 
 
+class _Checks:
+    """The named checks of one :func:`verify` call and their messages."""
+
+    def __init__(self) -> None:
+        self.checks: dict[str, bool] = {}
+        self.messages: list[str] = []
+
+    def __call__(self, name: str, cond, msg: str) -> None:
+        self.checks[name] = bool(cond)
+        if not cond:
+            self.messages.append(f"{name}: {msg}")
+
+    def outcome(self, ok: bool = True) -> Verification:
+        return Verification(ok and all(self.checks.values()), self.checks, self.messages)
+
+
+@dataclass
+class _Evidence:
+    """What every stage of :func:`verify` reads: the closed-form free intervals (from the
+    cuts), the brute-force probes and which of them shapely finds blocked."""
+
+    problem: DeviationProblem
+    tol: float
+    cuts: np.ndarray
+    free: list[tuple[float, float]]
+    probe: np.ndarray
+    probe_blocked: np.ndarray
+
+    @classmethod
+    def gather(cls, problem: DeviationProblem, tol: float, probes: int) -> _Evidence:
+        cuts = cut_angles(problem, PackedZones.of(problem))
+        free = Certificate(problem, cuts).free_intervals()
+        probe = np.linspace(-math.pi, math.pi, probes, endpoint=False)
+        return cls(problem, tol, cuts, free, probe,
+                   _shapely_blocked(problem, probe, tol).any(axis=0))
+
+    def blocked(self, phi, grow: float = 1.0) -> np.ndarray:
+        """Shapely's blocked flags per zone of ``phi`` with zones shrunk by ``grow * tol``."""
+        return _shapely_blocked(self.problem, np.atleast_1d(np.asarray(phi, float)),
+                                grow * self.tol)
+
+    def best_objective(self, phis) -> float | None:
+        if len(phis) == 0:
+            return None
+        return float(np.min(self.problem.objective(np.asarray(phis, dtype=float))))
+
+    def fallback_feasible(self, j: int, probe_blocked_zones: np.ndarray) -> np.ndarray:
+        """Probes strictly inside zone ``j`` that no other zone blocks."""
+        oth = [k for k in range(len(self.problem.zones)) if k != j]
+        return _shapely_inside(self.problem, j, self.probe, -self.tol) & \
+            ~probe_blocked_zones[oth].any(axis=0)
+
+
+def _check_certificate(ev: _Evidence, check: _Checks) -> None:
+    """The free intervals are confirmed by shapely at their ends and midpoints."""
+    ends = np.array([x for iv in ev.free for x in iv])
+    if ends.size:
+        mids = np.array([wrap_angle(lo + ((hi - lo) % _TWO_PI if hi != lo else 0.0) / 2)
+                         for lo, hi in ev.free])
+        check("certificate_free", not ev.blocked(np.concatenate([ends, mids])).any(),
+              "a free interval contains a blocked angle")
+    else:
+        check("certificate_free", ev.probe_blocked.all(), "no free interval, but a probe is free")
+
+
+def _check_free(ev: _Evidence, result: DeviationResult, check: _Checks) -> Verification:
+    check("free_phi", result.phi is not None and abs(result.phi) <= 1e-9, "phi must be 0")
+    check("free_admissible", not ev.blocked([0.0]).any(), "phi = 0 is blocked")
+    return check.outcome()
+
+
+def _check_avoid(ev: _Evidence, result: DeviationResult, check: _Checks) -> Verification:
+    """Admissible, consistent, and no better than the best free interval end (or the goal
+    direction when it is free) and the best free probe."""
+    problem, tol = ev.problem, ev.tol
+    cands = [x for iv in ev.free for x in iv]
+    g = problem.goal_phi
+    if g is not None and not ev.blocked([g], -1.0).any():
+        cands.append(g)
+    best_free = ev.best_objective(cands)
+    best_probe = ev.best_objective(ev.probe[~ev.probe_blocked])
+    check("avoid_phi", result.phi is not None, "phi is null")
+    if result.phi is None:
+        return check.outcome()
+    obj = float(problem.objective(result.phi))
+    check("avoid_admissible", not ev.blocked([result.phi]).any(), "returned point is blocked")
+    check("avoid_objective_consistent",
+          result.objective is None or abs(result.objective - obj) <= tol,
+          "objective does not match the point")
+    if best_free is not None:
+        check("avoid_optimal", obj <= best_free + tol,
+              f"objective {obj:.9g} worse than a free interval end {best_free:.9g}")
+    if best_probe is not None:
+        check("avoid_probe", obj <= best_probe + tol,
+              f"objective {obj:.9g} worse than a probed angle {best_probe:.9g}")
+    return check.outcome()
+
+
+def _check_fallback(ev: _Evidence, result: DeviationResult, check: _Checks) -> Verification:
+    """In the chosen candidate, blocked by no other zone; no earlier candidate feasible; no
+    better probe and no better exact candidate (cuts and goal direction)."""
+    problem, tol = ev.problem, ev.tol
+    order = problem.fallback_order()
+    m = result.zone
+    check("fallback_zone", m in order, f"zone {m} is not a fallback candidate")
+    if m not in order or result.phi is None:
+        return check.outcome(False)
+    obj = float(problem.objective(result.phi))
+    others = [k for k in range(len(problem.zones)) if k != m]
+    check("fallback_inside", _shapely_inside(problem, m, np.array([result.phi]), tol)[0],
+          "target is not in the fallback zone")
+    check("fallback_admissible", not ev.blocked([result.phi])[others].any(),
+          "target blocked by another zone")
+    pb = ev.blocked(ev.probe)
+    for j in order[: order.index(m)]:
+        check(f"fallback_earlier_{j}", not ev.fallback_feasible(j, pb).any(),
+              f"less cohesive zone {j} has a feasible target")
+    feas = ev.fallback_feasible(m, pb)
+    if feas.any():
+        bp = float(problem.objective(ev.probe[feas]).min())
+        check("fallback_probe", obj <= bp + tol,
+              f"objective {obj:.9g} worse than a probed angle {bp:.9g}")
+    g = problem.goal_phi
+    cand = np.concatenate([ev.cuts, [] if g is None else [g]])
+    if cand.size:
+        ok = _shapely_inside(problem, m, cand, -tol) & ~ev.blocked(cand, -1.0)[others].any(axis=0)
+        if ok.any():
+            bc = float(problem.objective(cand[ok]).min())
+            check("fallback_optimal", obj <= bc + tol,
+                  f"objective {obj:.9g} worse than a cut {bc:.9g}")
+    return check.outcome()
+
+
+def _check_infeasible(ev: _Evidence, check: _Checks) -> Verification:
+    pb = ev.blocked(ev.probe, -1.0)
+    for j in ev.problem.fallback_order():
+        check(f"infeasible_zone_{j}", not ev.fallback_feasible(j, pb).any(),
+              f"zone {j} has a feasible fallback target")
+    return check.outcome()
+
+
 def verify(problem: DeviationProblem, result: DeviationResult, tol: float = 1e-6,
            probes: int = 3600) -> Verification:
     """Re-check a result's admissibility and optimality, independently of the solver.
@@ -376,117 +611,26 @@ def verify(problem: DeviationProblem, result: DeviationResult, tol: float = 1e-6
     shrunk by ``tol`` for the admissibility of an answer and grown by it where the check asks
     whether a stage is really empty, so ``tol`` must stay well below the thinnest zone's width
     (with ``tol`` near that width a correct fallback or infeasible answer can be refuted).
+
+    Steps: gather the evidence (:class:`_Evidence`), confirm the certificate, then the checks
+    of the answer's mode; ``free`` needs only its own, every other mode first shows that
+    ``phi = 0`` is blocked, and ``fallback`` and ``infeasible`` that ``avoid`` has no answer.
     """
-    checks: dict[str, bool] = {}
-    msgs: list[str] = []
-
-    def check(name, cond, msg):
-        checks[name] = bool(cond)
-        if not cond:
-            msgs.append(f"{name}: {msg}")
-
-    pz = PackedZones.of(problem)
-    cuts = cut_angles(problem, pz)
-    cert = Certificate(problem, cuts)
-    free = cert.free_intervals()
-    probe = np.linspace(-math.pi, math.pi, probes, endpoint=False)
-    probe_blocked = _shapely_blocked(problem, probe, tol).any(axis=0)
-    g = problem.goal_phi
-    # free intervals confirmed by shapely at ends and midpoints (with the tolerance)
-    ends = np.array([x for iv in free for x in iv])
-    if ends.size:
-        mids = np.array([wrap_angle(lo + ((hi - lo) % _TWO_PI if hi != lo else 0.0) / 2)
-                         for lo, hi in free])
-        check("certificate_free", not _shapely_blocked(problem, np.concatenate([ends, mids]),
-                                                       tol).any(),
-              "a free interval contains a blocked angle")
-    else:
-        check("certificate_free", probe_blocked.all(), "no free interval, but a probe is free")
-
-    def candidates_value(ok_phis):
-        if not ok_phis:
-            return None
-        return float(np.min(problem.objective(np.array(ok_phis))))
-
-    free_blocked_0 = _shapely_blocked(problem, np.array([0.0]), tol).any()
-    phi0_blocked = _shapely_blocked(problem, np.array([0.0]), -tol).any()
+    check = _Checks()
+    ev = _Evidence.gather(problem, tol, probes)
+    _check_certificate(ev, check)
     mode = result.mode
     if mode == "free":
-        check("free_phi", result.phi is not None and abs(result.phi) <= 1e-9, "phi must be 0")
-        check("free_admissible", not free_blocked_0, "phi = 0 is blocked")
-        return Verification(all(checks.values()), checks, msgs)
-    check("not_free", phi0_blocked or mode == "free",
+        return _check_free(ev, result, check)
+    check("not_free", ev.blocked([0.0], -1.0).any(),
           f"mode {mode!r} but the current trajectory enters no zone")
-    # best free value: ends of free intervals, goal direction if inside one
-    cands = [x for iv in free for x in iv]
-    if g is not None and not _shapely_blocked(problem, np.array([g]), -tol).any():
-        cands.append(g)
-    best_free = candidates_value(cands)
-    probe_free = probe[~probe_blocked]
-    best_probe = candidates_value(list(probe_free))
     if mode == "avoid":
-        ok_phi = result.phi is not None
-        check("avoid_phi", ok_phi, "phi is null")
-        if ok_phi:
-            obj = float(problem.objective(result.phi))
-            check("avoid_admissible",
-                  not _shapely_blocked(problem, np.array([result.phi]), tol).any(),
-                  "returned point is blocked")
-            check("avoid_objective_consistent",
-                  result.objective is None or abs(result.objective - obj) <= tol,
-                  "objective does not match the point")
-            if best_free is not None:
-                check("avoid_optimal", obj <= best_free + tol,
-                      f"objective {obj:.9g} worse than a free interval end {best_free:.9g}")
-            if best_probe is not None:
-                check("avoid_probe", obj <= best_probe + tol,
-                      f"objective {obj:.9g} worse than a probed angle {best_probe:.9g}")
-        return Verification(all(checks.values()), checks, msgs)
-    # fallback and infeasible: avoid must have no solution
-    check("no_avoid", not free and probe_blocked.all(),
+        return _check_avoid(ev, result, check)
+    check("no_avoid", not ev.free and ev.probe_blocked.all(),
           "an unblocked deviation exists, so avoid mode applies")
-    order = problem.fallback_order()
     if mode == "fallback":
-        m = result.zone
-        check("fallback_zone", m in order, f"zone {m} is not a fallback candidate")
-        if m not in order or result.phi is None:
-            return Verification(False, checks, msgs)
-        obj = float(problem.objective(result.phi))
-        others = [k for k in range(len(problem.zones)) if k != m]
-        bl = _shapely_blocked(problem, np.array([result.phi]), tol)
-        check("fallback_inside", _shapely_inside(problem, m, np.array([result.phi]), tol)[0],
-              "target is not in the fallback zone")
-        check("fallback_admissible", not bl[others].any(), "target blocked by another zone")
-        # earlier candidates must have no feasible point (probe), this one no better probe
-        pb = _shapely_blocked(problem, probe, tol)
-        for j in order[: order.index(m)]:
-            oth = [k for k in range(len(problem.zones)) if k != j]
-            feas = _shapely_inside(problem, j, probe, -tol) & ~pb[oth].any(axis=0)
-            check(f"fallback_earlier_{j}", not feas.any(),
-                  f"less cohesive zone {j} has a feasible target")
-        oth = pb[others].any(axis=0)
-        feas = _shapely_inside(problem, m, probe, -tol) & ~oth
-        if feas.any():
-            bp = float(problem.objective(probe[feas]).min())
-            check("fallback_probe", obj <= bp + tol,
-                  f"objective {obj:.9g} worse than a probed angle {bp:.9g}")
-        # the exact candidates: cuts and goal, with independent shapely tests
-        cand = np.concatenate([cuts, [] if g is None else [g]])
-        if cand.size:
-            ok = _shapely_inside(problem, m, cand, -tol) & \
-                ~_shapely_blocked(problem, cand, -tol)[others].any(axis=0)
-            if ok.any():
-                bc = float(problem.objective(cand[ok]).min())
-                check("fallback_optimal", obj <= bc + tol,
-                      f"objective {obj:.9g} worse than a cut {bc:.9g}")
-        return Verification(all(checks.values()), checks, msgs)
+        return _check_fallback(ev, result, check)
     if mode == "infeasible":
-        pb = _shapely_blocked(problem, probe, -tol)
-        for j in order:
-            oth = [k for k in range(len(problem.zones)) if k != j]
-            feas = _shapely_inside(problem, j, probe, -tol) & ~pb[oth].any(axis=0)
-            check(f"infeasible_zone_{j}", not feas.any(),
-                  f"zone {j} has a feasible fallback target")
-        return Verification(all(checks.values()), checks, msgs)
+        return _check_infeasible(ev, check)
     check("mode", False, f"unknown mode {mode!r}")
-    return Verification(False, checks, msgs)
+    return check.outcome(False)

@@ -76,11 +76,31 @@ class StageOutcome:
 
 
 def stages(problem: DeviationProblem) -> list[Stage]:
-    """The ``avoid`` stage followed by one ``fallback`` stage per candidate (SPEC §6)."""
-    real = tuple(k for k, z in enumerate(problem.zones) if z.has_interior)
+    """The ``avoid`` stage followed by one ``fallback`` stage per candidate (SPEC §6).
+
+    Duplicate zones are merged here, before any program is built
+    (:attr:`~comet_opt.core.problem.DeviationProblem.zone_classes`): a stage lists one zone per
+    class of identical hulls, so 1,000 copies of a zone cost one zone's constraints. The answer
+    is unchanged: a copy blocks what its original blocks; a candidate with a copy (the class
+    has two or more zones) must also avoid that copy's interior, so its class stays in
+    ``others``; later candidates of an already tried class have the same feasible set and are
+    not tried again.
+    """
+    cls = problem.zone_classes
+    size: dict[int, int] = {}
+    for k, z in enumerate(problem.zones):
+        if z.has_interior:
+            size[cls[k]] = size.get(cls[k], 0) + 1
+    real = tuple(sorted(size))
     out = [Stage("avoid", None, real)]
+    tried: set[int] = set()
     for m in problem.fallback_order():
-        out.append(Stage("fallback", m, tuple(k for k in real if k != m)))
+        c = cls[m]
+        if c in tried:
+            continue
+        tried.add(c)
+        others = real if size[c] >= 2 else tuple(k for k in real if k != c)
+        out.append(Stage("fallback", m, others))
     return out
 
 
@@ -136,15 +156,19 @@ def stage_violation(problem: DeviationProblem, stage: Stage, p: np.ndarray) -> f
 
 
 def phi_blocked(problem: DeviationProblem, phi: float, tol: float | None = None) -> bool:
-    """True when some zone blocks ``p(phi)`` by more than ``tol`` (default ``1e-9 * scale``)."""
-    tol = 1e-9 * problem.scale if tol is None else tol
+    """True when some zone blocks ``p(phi)`` by more than ``tol`` (default: the problem's
+    :attr:`~comet_opt.core.problem.DeviationProblem.tolerance`); one zone per class of
+    duplicates is tested."""
+    tol = problem.tolerance if tol is None else tol
     p = problem.point(phi)
-    return any(zone_violation(problem, k, p) > tol for k in range(len(problem.zones)))
+    cls = problem.zone_classes
+    return any(zone_violation(problem, k, p) > tol for k in range(len(problem.zones))
+               if cls[k] == k)
 
 
 def _phi_of(problem: DeviationProblem, p: np.ndarray) -> float:
     d = p - problem.position
-    if float(np.hypot(*d)) <= 1e-12 * problem.scale:
+    if float(np.hypot(*d)) <= problem.tolerance:
         return 0.0
     return wrap_angle(math.atan2(d[1], d[0]) - problem.heading)
 
@@ -159,10 +183,11 @@ def _tie_break(problem: DeviationProblem, stage: Stage, phi: float) -> float:
     if abs(wrap_angle(mirror - phi)) <= 1e-9:
         return phi
     # admissible at least as well as the answer itself (local solvers stop ~1e-7 m inside)
-    tol = max(1e-9 * problem.scale, stage_violation(problem, stage, problem.point(phi)))
+    tol = max(problem.tolerance, stage_violation(problem, stage, problem.point(phi)))
     if stage_violation(problem, stage, problem.point(mirror)) > tol:
         return phi
-    if (round(abs(mirror), 9), mirror <= 0) < (round(abs(phi), 9), phi <= 0):
+    am, ap = abs(mirror), abs(phi)              # ties within 1e-9 rad, as local solvers reach
+    if am < ap - 1e-9 or (abs(am - ap) <= 1e-9 and mirror > 0.0 >= phi):
         return mirror
     return phi
 
@@ -266,7 +291,7 @@ def _blocked_points(problem: DeviationProblem, k: int, P: np.ndarray, tol: float
 def admissible_mask(problem: DeviationProblem, stage: Stage, phi: np.ndarray,
                     tol: float | None = None) -> np.ndarray:
     """``(T,)``: ``p(phi)`` satisfies the stage's constraints to ``tol`` (m)."""
-    tol = 1e-9 * problem.scale if tol is None else tol
+    tol = problem.tolerance if tol is None else tol
     P = problem.point(np.asarray(phi, float).reshape(-1))
     ok = np.ones(P.shape[0], bool)
     for k in stage.others:
@@ -329,7 +354,7 @@ def angular_bound(problem: DeviationProblem, stage: Stage, grid: int = 72, depth
     """Branch on the angle: keep arcs with an admissible sample, drop arcs proven excluded by
     :func:`_certainly_excluded`, bisect the others up to ``depth`` times, and merge what is
     kept into runs of adjacent arcs."""
-    tol = 1e-9 * problem.scale if tol is None else tol
+    tol = problem.tolerance if tol is None else tol
     step = 2 * math.pi / grid
     lo = -math.pi + step * np.arange(grid)
     hi = lo + step

@@ -6,12 +6,19 @@ import math
 
 import numpy as np
 import pytest
+from exact_paths import EXACT_SOLVERS
 
 from comet_opt.solvers import DeviationProblem, ProblemError, Zone
-from comet_opt.solvers.exact import solve, verify
+from comet_opt.solvers.exact import verify
 
 WALL = [[0.5, -3], [3, -3], [3, 3], [0.5, 3]]          # x >= 0.5 in front of the robot
 BEHIND = [[-3, -3], [0.5, -3], [0.5, 3], [-3, 3]]      # x <= 0.5, holds the robot
+
+
+@pytest.fixture(params=EXACT_SOLVERS)
+def solve(request):
+    """Each test runs with the numpy reference and with the compiled kernel."""
+    return request.param
 
 
 def problem(zones, cohesions=None, goal=(8, 1), velocity=(0.5, 0), horizon=2.0, **kw):
@@ -19,7 +26,7 @@ def problem(zones, cohesions=None, goal=(8, 1), velocity=(0.5, 0), horizon=2.0, 
 
 
 @pytest.mark.parametrize("constraint", ["endpoint", "path"])
-def test_free_when_current_trajectory_enters_no_zone(constraint):
+def test_free_when_current_trajectory_enters_no_zone(constraint, solve):
     p = problem([[[2, -1], [3, -1], [3, 1], [2, 1]]], [4.2], constraint=constraint)
     r = solve(p)
     assert r.mode == "free" and r.phi == 0.0
@@ -31,7 +38,7 @@ def test_free_when_current_trajectory_enters_no_zone(constraint):
 
 
 @pytest.mark.parametrize("constraint", ["endpoint", "path"])
-def test_avoid_goes_to_the_nearest_free_end(constraint):
+def test_avoid_goes_to_the_nearest_free_end(constraint, solve):
     # r = 1: the circle is inside x > 0.5 for |phi| < 60 deg; goal direction 7.1 deg is blocked.
     p = problem([WALL], [4.2], constraint=constraint)
     r = solve(p)
@@ -44,7 +51,7 @@ def test_avoid_goes_to_the_nearest_free_end(constraint):
     assert len(free) == 1 and free[0] == pytest.approx((math.pi / 3, -math.pi / 3))
 
 
-def test_path_mode_blocks_a_thin_wall_the_endpoint_jumps_over():
+def test_path_mode_blocks_a_thin_wall_the_endpoint_jumps_over(solve):
     thin = [[0.4, -0.2], [0.6, -0.2], [0.6, 0.2], [0.4, 0.2]]
     assert solve(problem([thin], goal=(10, 0))).mode == "free"
     p = problem([thin], goal=(10, 0), constraint="path")
@@ -55,7 +62,7 @@ def test_path_mode_blocks_a_thin_wall_the_endpoint_jumps_over():
     assert verify(p, r).ok
 
 
-def test_goal_behind_the_robot():
+def test_goal_behind_the_robot(solve):
     p = problem([WALL], goal=(-5, 0))
     r = solve(p)
     assert r.mode == "avoid" and r.phi == pytest.approx(math.pi)
@@ -65,7 +72,7 @@ def test_goal_behind_the_robot():
     assert solve(problem([], goal=(-5, 0))).mode == "free"
 
 
-def test_goal_at_the_robot_prefers_the_smallest_deviation():
+def test_goal_at_the_robot_prefers_the_smallest_deviation(solve):
     p = DeviationProblem.build([0, 0], [1, 0], [0, 0], 1.0, [WALL])
     r = solve(p)
     assert r.mode == "avoid" and r.phi == pytest.approx(math.pi / 3)   # tie -> positive
@@ -80,7 +87,7 @@ def ring_of_zones(cohesions):
     return problem(rects, cohesions)
 
 
-def test_whole_circle_blocked_by_individuals_is_infeasible():
+def test_whole_circle_blocked_by_individuals_is_infeasible(solve):
     p = ring_of_zones([None] * 4)
     r = solve(p)
     assert r.mode == "infeasible" and r.phi is None and r.target is None
@@ -88,7 +95,7 @@ def test_whole_circle_blocked_by_individuals_is_infeasible():
     assert verify(p, r).ok
 
 
-def test_fallback_enters_the_least_cohesive_group_zone():
+def test_fallback_enters_the_least_cohesive_group_zone(solve):
     p = ring_of_zones([5.0, 2.0, 7.0, 3.0])         # zone 1 (the one at y >= 0.5) is least
     r = solve(p)
     assert r.mode == "fallback" and r.zone == 1
@@ -99,7 +106,7 @@ def test_fallback_enters_the_least_cohesive_group_zone():
     assert verify(p, r).ok
 
 
-def test_fallback_cap_and_individuals():
+def test_fallback_cap_and_individuals(solve):
     p = ring_of_zones([5.0, 2.0, 7.0, None])
     capped = DeviationProblem(p.position, p.velocity, p.goal, p.horizon, p.zones,
                               fallback_max_cohesion=1.0)
@@ -107,7 +114,7 @@ def test_fallback_cap_and_individuals():
     assert solve(p).zone == 1
 
 
-def test_fallback_tries_the_next_candidate_when_the_first_misses_the_circle():
+def test_fallback_tries_the_next_candidate_when_the_first_misses_the_circle(solve):
     far = [[5, 5], [6, 5], [6, 6], [5, 6]]          # least cohesive, but off the circle
     rects = ring_of_zones([None] * 4).zones
     p = DeviationProblem([0, 0], [0.5, 0], [8, 1], 2.0,
@@ -119,7 +126,7 @@ def test_fallback_tries_the_next_candidate_when_the_first_misses_the_circle():
     assert verify(p, r).ok
 
 
-def test_touching_zones_leave_the_seam_free_in_endpoint_mode():
+def test_touching_zones_leave_the_seam_free_in_endpoint_mode(solve):
     # WALL and BEHIND share the edge x = 0.5; the robot is inside BEHIND.
     p = problem([WALL, BEHIND], [4.2, 2.0])
     r = solve(p)
@@ -133,20 +140,20 @@ def test_touching_zones_leave_the_seam_free_in_endpoint_mode():
     assert verify(q, rq).ok
 
 
-def test_zone_without_interior_blocks_nothing():
+def test_zone_without_interior_blocks_nothing(solve):
     for degenerate in ([[1.0, 0.0]], [[1.0, -1.0], [1.0, 1.0]]):
         p = problem([degenerate], [3.0], constraint="path")
         assert not p.zones[0].has_interior
         assert solve(p).mode == "free"
 
 
-def test_point_on_the_boundary_is_not_blocked():
+def test_point_on_the_boundary_is_not_blocked(solve):
     # the target (1, 0) lies exactly on the zone's left edge
     p = problem([[[1, -1], [2, -1], [2, 1], [1, 1]]], [3.0])
     assert solve(p).mode == "free"
 
 
-def test_verify_rejects_wrong_answers():
+def test_verify_rejects_wrong_answers(solve):
     p = problem([WALL], [4.2])
     r = solve(p)
     for phi in (r.phi + 0.05, 0.0, -math.pi / 3):
@@ -176,7 +183,7 @@ def test_zone_polygon_errors():
         Zone([[0, 0], [1, 0], [0, 1]], float("nan"))
 
 
-def test_certificate_blocked_intervals_per_zone():
+def test_certificate_blocked_intervals_per_zone(solve):
     p = problem([WALL, [[-3, -3], [-2, -3], [-2, 3], [-3, 3]]], [4.2, 1.0])
     cert = solve(p).certificate
     blocked = cert.blocked_intervals()

@@ -23,6 +23,7 @@ from .types import wrap_angle
 __all__ = [
     "CometOptError", "ProblemError", "SolverError", "SolverNotFound",
     "Zone", "DeviationProblem", "DeviationResult", "MODES", "ZONE_KINDS", "wrap_angle",
+    "TOL_REL", "TOL_ULP", "local_tolerance", "zone_classes",
 ]
 
 MODES = ("free", "avoid", "fallback", "infeasible")
@@ -31,6 +32,64 @@ MODES = ("free", "avoid", "fallback", "infeasible")
 #: static wall, or one of the two half-planes beyond the deviation limit (``cone``). Only
 #: ``group`` zones carry a cohesion; solvers read nothing but the geometry and the cohesion.
 ZONE_KINDS = ("group", "individual", "frozone", "wall", "cone")
+
+
+#: Relative part of every geometric tolerance: ``TOL_REL`` times the local scale (the
+#: circle's radius ``r``). SPEC §6 decisions (a point in an open zone, a segment meeting one,
+#: a point in a closed zone) are made with margin :attr:`DeviationProblem.tolerance`: blocked
+#: means deeper than it inside, inside means at most it outside.
+TOL_REL = 1e-9
+#: Rounding part: ``TOL_ULP`` times the largest absolute coordinate the decision is made
+#: from (16 units in the last place), so UTM-scale coordinates keep exact touching exact.
+TOL_ULP = 16.0 * float(np.finfo(float).eps)
+
+
+def local_tolerance(position: np.ndarray, radius: float, zones: Sequence[Zone]) -> float:
+    """``TOL_REL * r + TOL_ULP * x`` (:attr:`DeviationProblem.tolerance`)."""
+    cx, cy = float(position[0]), float(position[1])
+    x = max(abs(cx), abs(cy)) + radius
+    for z in zones:
+        lo, hi = z.bounds
+        if lo[0] <= cx + radius and hi[0] >= cx - radius and \
+                lo[1] <= cy + radius and hi[1] >= cy - radius:
+            x = max(x, float(np.max(np.abs(z.vertices))))
+    return TOL_REL * radius + TOL_ULP * x
+
+
+def zone_classes(zones: Sequence[Zone], tol: float) -> tuple[int, ...]:
+    """Lowest index of a zone with the same hull, per zone (:attr:`DeviationProblem.zone_classes`).
+
+    Zones are swept in order of the mean x of their hull vertices; two zones are the same when
+    their hulls have as many vertices and, after aligning the start, every vertex is within
+    ``tol`` (max norm) of its counterpart. Zones without interior are their own class.
+    """
+    n = len(zones)
+    rep = list(range(n))
+    cand = [k for k in range(n) if zones[k].has_interior]
+    if len(cand) < 2:
+        return tuple(rep)
+    cx = {k: float(zones[k].vertices[:, 0].mean()) for k in cand}
+    cand.sort(key=lambda k: (cx[k], k))
+    done = [False] * n
+    for a, i in enumerate(cand):
+        if done[i]:
+            continue
+        Vi = zones[i].vertices
+        members = [i]
+        for j in cand[a + 1:]:
+            if cx[j] - cx[i] > tol:
+                break
+            if done[j] or zones[j].vertices.shape != Vi.shape:
+                continue
+            Vj = zones[j].vertices
+            s = int(np.argmin(np.max(np.abs(Vj - Vi[0]), axis=1)))
+            if float(np.max(np.abs(np.roll(Vj, -s, axis=0) - Vi))) <= tol:
+                members.append(j)
+                done[j] = True
+        first = min(members)
+        for j in members:
+            rep[j] = first
+    return tuple(rep)
 
 
 @dataclass(frozen=True)
@@ -117,6 +176,11 @@ class Zone:
     @property
     def has_interior(self) -> bool:
         return self.A.shape[0] >= 3
+
+    @cached_property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounding box of the hull: ``(min_xy, max_xy)``."""
+        return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
     @cached_property
     def shape(self):
@@ -218,10 +282,11 @@ class DeviationProblem:
 
     @cached_property
     def goal_phi(self) -> float | None:
-        """The deviation that points at the goal, or ``None`` when ``g == c``."""
+        """The deviation that points at the goal, or ``None`` when ``g == c`` (within
+        :attr:`tolerance`)."""
         dx = float(self.goal[0] - self.position[0])
         dy = float(self.goal[1] - self.position[1])
-        if math.hypot(dx, dy) <= 1e-12:
+        if math.hypot(dx, dy) <= self.tolerance:
             return None
         return wrap_angle(math.atan2(dy, dx) - self.heading)
 
@@ -248,13 +313,39 @@ class DeviationProblem:
 
     @cached_property
     def scale(self) -> float:
-        """A length scale of the scene, for tolerances."""
-        m = max(1.0, self.radius, float(np.max(np.abs(self.position))),
-                float(np.max(np.abs(self.goal))))
-        for z in self.zones:
-            if z.vertices.size:
-                m = max(m, float(np.max(np.abs(z.vertices))))
-        return m
+        """The local length scale (m): the circle's radius ``r`` (SPEC §6 decides only
+        points of the circle and segments from ``c`` to it). Far goals and far zones do not
+        change it."""
+        return self.radius
+
+    @cached_property
+    def tolerance(self) -> float:
+        """Tolerance (m) of every geometric decision of this problem (see :data:`TOL_REL`).
+
+        ``TOL_REL * r + TOL_ULP * x``, where ``x`` is the largest absolute coordinate of the
+        robot's disk (``|c|_inf + r``) and of the zones whose bounding box meets it: the
+        rounding of the coordinates the decisions are made from. A goal or a zone far from
+        the robot changes nothing.
+        """
+        return local_tolerance(self.position, self.radius, self.zones)
+
+    @cached_property
+    def angle_tolerance(self) -> float:
+        """The angular tolerance (rad) matching :attr:`tolerance` on the circle:
+        ``tolerance / r``. Cuts closer than this are one cut; ties within it are ties."""
+        return self.tolerance / self.radius
+
+    @cached_property
+    def zone_classes(self) -> tuple[int, ...]:
+        """Duplicate zones merged: entry ``k`` is the lowest index of a zone with the same
+        hull as zone ``k`` (the same number of vertices, each within :attr:`tolerance`),
+        ``k`` itself for the first of its class and for zones without interior.
+
+        Programs build one set of constraints per class
+        (:func:`comet_opt.solvers.programs.stages`); the answer is unchanged, since a copy
+        blocks exactly what its original blocks.
+        """
+        return zone_classes(self.zones, self.tolerance)
 
     def to_json(self) -> dict[str, Any]:
         return {

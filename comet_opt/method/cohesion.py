@@ -16,8 +16,8 @@ import numpy as np
 from comet_opt.core.params import CometParams
 from comet_opt.core.types import Face, Group, Person
 
-__all__ = ["Cohesion", "proximity", "walking", "size", "interaction", "interacting",
-           "face_angle", "cohesion_level", "group_cohesion"]
+__all__ = ["Cohesion", "MIN_PAIR_DISTANCE", "proximity", "walking", "size", "interaction",
+           "interacting", "face_angle", "cohesion_level", "group_cohesion"]
 
 
 @dataclass(frozen=True)
@@ -35,14 +35,23 @@ class Cohesion:
         return asdict(self)
 
 
-def proximity(positions: np.ndarray, K_p: float) -> float:
-    """Eq. 8: ``K_p * n / sum_{i != j} dist(i, j)`` over ordered pairs."""
+#: Floor (m) of each pair distance in eq. 8: people closer than this (two detections at one
+#: spot) count as this far apart, so the proximity of coincident members is finite:
+#: ``K_p * n / (n (n - 1) * MIN_PAIR_DISTANCE)`` at most (10 for a pair with K_p = 1).
+MIN_PAIR_DISTANCE = 0.1
+
+
+def proximity(positions: np.ndarray, K_p: float,
+              floor: float = MIN_PAIR_DISTANCE) -> float:
+    """Eq. 8: ``K_p * n / sum_{i != j} max(dist(i, j), floor)`` over ordered pairs."""
     P = np.asarray(positions, float).reshape(-1, 2)
     n = P.shape[0]
-    total = float(np.linalg.norm(P[:, None] - P[None], axis=-1).sum())   # ordered pairs
-    if total <= 0.0:
-        raise ValueError("positions: group members must not coincide (eq. 8 divides by 0)")
-    return K_p * n / total
+    if n < 2:
+        raise ValueError("positions: proximity needs at least two members")
+    d = P[:, None] - P[None]
+    dist = np.maximum(np.hypot(d[..., 0], d[..., 1]), floor)
+    np.fill_diagonal(dist, 0.0)
+    return K_p * n / float(dist.sum())                                   # ordered pairs
 
 
 def walking(group_speeds: np.ndarray, all_speeds: np.ndarray, params: CometParams) -> float:

@@ -30,7 +30,8 @@ from scipy.spatial.distance import squareform
 from comet_opt.core.params import CometParams
 from comet_opt.core.types import Group, Person
 
-__all__ = ["Grouping", "compatibility_distances", "compatible", "classify_groups"]
+__all__ = ["Grouping", "EQ6_TOL", "separation_growth", "compatibility_distances",
+           "compatible", "classify_groups"]
 
 
 @dataclass(frozen=True)
@@ -50,19 +51,48 @@ class Grouping:
         return out
 
 
+#: Eq. 6 tolerance, relative to the local scale ``gamma``: a moving pair is compatible when it
+#: gets farther apart by at most ``EQ6_TOL * gamma`` (1.5 nm with the default gamma) over the
+#: lookahead, so the last bit of a position or a velocity never decides (SPEC §2).
+EQ6_TOL = 1e-9
+
+
+def separation_growth(d: np.ndarray, w: np.ndarray, t: float) -> np.ndarray:
+    """``|d + w t| - |d|`` (m) without cancellation: eq. 6's left minus right side.
+
+    ``d = p_i - p_j`` and ``w = v_i - v_j`` (arrays (..., 2)); the difference of the two
+    distances is ``t (2 d.w + t |w|^2) / (|d + w t| + |d|)``, exactly 0 for equal velocities
+    however far from the origin the pair stands.
+    """
+    d = np.asarray(d, float)
+    w = np.asarray(w, float)
+    D = np.hypot(d[..., 0], d[..., 1])
+    Dq = np.hypot(d[..., 0] + w[..., 0] * t, d[..., 1] + w[..., 1] * t)
+    num = t * (2.0 * (d[..., 0] * w[..., 0] + d[..., 1] * w[..., 1])
+               + t * (w[..., 0] * w[..., 0] + w[..., 1] * w[..., 1]))
+    den = D + Dq
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), 0.0)
+
+
 def compatibility_distances(P: np.ndarray, V: np.ndarray, params: CometParams) -> np.ndarray:
-    """``(n, n)`` matrix: ``|p_i - p_j|`` for compatible pairs (eqs. 5-6), ``inf`` otherwise."""
+    """``(n, n)`` matrix: ``|p_i - p_j|`` for compatible pairs (eqs. 5-6), ``inf`` otherwise.
+
+    Eq. 6 (``|p_i - p_j| >= |q_i - q_j|`` with ``q = p + v * lookahead``) is tested as
+    :func:`separation_growth` ``<= EQ6_TOL * gamma``. People at one spot are valid input: with
+    one velocity they are compatible (two detections of one person, or people side by side).
+    """
     P = np.asarray(P, float).reshape(-1, 2)
     V = np.asarray(V, float).reshape(-1, 2)
-    D = np.linalg.norm(P[:, None] - P[None], axis=-1)                 # eq. 5
-    Q = P + V * params.lookahead
-    Dq = np.linalg.norm(Q[:, None] - Q[None], axis=-1)
+    d = P[:, None] - P[None]
+    D = np.hypot(d[..., 0], d[..., 1])                                # eq. 5
+    growth = separation_growth(d, V[:, None] - V[None], params.lookahead)
     speed = np.linalg.norm(V, axis=1)
     static = speed < params.static_speed
     both_static = static[:, None] & static[None]
     both_moving = ~static[:, None] & ~static[None]
     ok = D <= params.gamma
-    ok &= both_static | (both_moving & (D >= Dq))                     # eq. 6, SPEC §2 choice
+    ok &= both_static | (both_moving & (growth <= EQ6_TOL * params.gamma))   # eq. 6, SPEC §2
     if params.rule in ("heading", "persistent"):
         h = np.arctan2(V[:, 1], V[:, 0])
         dh = np.abs((h[:, None] - h[None] + np.pi) % (2 * np.pi) - np.pi)
