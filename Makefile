@@ -2,7 +2,7 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml
+EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml,fast
 STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml ros_bridge/setup.py 2>/dev/null | cksum | cut -d' ' -f1)
 
 .PHONY: run test lint venv bench clean sysdeps
@@ -39,6 +39,9 @@ lint: $(STAMP)
 test: sysdeps $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n 2 tests
+	# the exact and batched solvers again with numpy's AVX2 / AVX-512 kernels off (NOTES.md)
+	NPY_DISABLE_CPU_FEATURES="$$($(BIN)/python tests/simd.py)" $(BIN)/python -m pytest -q -n 2 \
+	  tests/test_exact*.py tests/test_batched*.py tests/test_geometry*.py
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import pkgutil
 import sys
 
@@ -39,10 +40,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Commands that never solve a deviation problem (no warm-up of the compiled solver).
+_NO_DEVIATION = frozenset({"solvers", "eval-groups"})
+
+
+def _warm_up(command: str) -> None:
+    """Load the compiled exact solver before the command runs, so that no solve on a control
+    path pays for it (issue 15; ``COMET_OPT_WARMUP=0`` skips it). Without numba, nothing."""
+    if command in _NO_DEVIATION or os.environ.get("COMET_OPT_WARMUP", "1") == "0":
+        return
+    from comet_opt.solvers.exact import warm_up
+
+    warm_up()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (2 for bad input, naming the field)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _warm_up(args.command)
     try:
         return int(args._run(args) or 0)
     except (UsageError, ValueError, KeyError, json.JSONDecodeError, OSError) as exc:

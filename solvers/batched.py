@@ -1,10 +1,24 @@
-"""The exact deviation solver for many problems at once, vectorised with numpy.
+"""The exact deviation solver for many problems at once.
 
-Same algorithm as :mod:`comet_opt.solvers.exact` (SPEC §6): cut angles in closed form,
-admissibility tested at ``phi = 0``, at the goal direction and at every cut, the best admissible
-candidate kept (ties: smaller ``|phi|``, then ``phi > 0``), modes tried in order. Problems are
-packed into fixed-size arrays: every problem in a batch has ``Z`` zone slots of ``E`` edges
-(shorter zones repeat their last half-space, which changes nothing; missing zones are masked).
+Same algorithm, certificate rules, tie-breaks and tolerances as
+:mod:`comet_opt.solvers.exact` (SPEC §6): cut angles in closed form, admissibility tested at
+``phi = 0``, at the goal direction and at every cut, the best admissible candidate kept (ties:
+smaller ``|phi|``, then ``phi > 0``), modes tried in order.
+
+Two layouts:
+
+* :class:`FlatBatch` (the CPU path): every problem's record
+  (:func:`comet_opt.solvers.exact.record`: header, zone rows, edge rows) concatenated, no
+  padding, so a 1-zone problem costs what it costs beside a 50-zone one. :func:`pack_flat`
+  gathers the records (built once per problem and cached; the zones' edge rows once per zone)
+  with one concatenation, and :func:`solve_flat` solves them in parallel with the compiled
+  kernel (``prange``; ``threads`` sets how many), or with the numpy reference in a loop when
+  numba is missing. :meth:`FlatBatch.from_arrays` builds a batch from arrays without any
+  Python object per problem.
+* :class:`PackedBatch` (padded, for the torch solver on a GPU): ``Z`` zone slots of ``E``
+  edges per problem (shorter zones repeat their last half-space, which changes nothing;
+  missing zones are masked). :func:`pack_buckets` groups problems by size first, so each
+  bucket is padded to its own largest problem, not the batch's.
 
 >>> import numpy as np
 >>> from comet_opt.solvers import DeviationProblem, Zone
@@ -17,42 +31,24 @@ packed into fixed-size arrays: every problem in a batch has ``Z`` zone slots of 
 
 from __future__ import annotations
 
+import importlib.util
+import math
+import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from comet_opt.core.problem import DeviationProblem, DeviationResult
 
-__all__ = ["MODE_NAMES", "PackedBatch", "BatchResult", "pack_batch", "solve_batch",
-           "solve_many", "solve"]
+from .exact import RECORD_EDGE, RECORD_HEAD, RECORD_ZONE, record, solve_reference
+
+__all__ = ["MODE_NAMES", "FlatBatch", "PackedBatch", "BatchResult", "pack_flat", "solve_flat",
+           "pack_batch", "pack_buckets", "solve_batch", "solve_many", "solve"]
 
 #: Mode codes of :class:`BatchResult`.
 MODE_NAMES = ("free", "avoid", "fallback", "infeasible")
 _FREE, _AVOID, _FALLBACK, _INFEASIBLE = range(4)
-
-
-@dataclass(frozen=True)
-class PackedBatch:
-    """``B`` problems as arrays (see the module docstring for the padding)."""
-
-    c: np.ndarray          # (B, 2)
-    v: np.ndarray          # (B, 2)
-    g: np.ndarray          # (B, 2)
-    h: np.ndarray          # (B,)
-    A: np.ndarray          # (B, Z, E, 2)
-    b: np.ndarray          # (B, Z, E)
-    V: np.ndarray          # (B, Z, E, 2) edge starts
-    W: np.ndarray          # (B, Z, E, 2) edge ends
-    valid: np.ndarray      # (B, Z) the slot holds a zone with interior
-    cohesion: np.ndarray   # (B, Z) nan for individuals and empty slots
-    cap: np.ndarray        # (B,) fallback_max_cohesion
-    path: bool             # constraint mode of the whole batch
-    scale: np.ndarray      # (B,) length scale for tolerances
-
-    @property
-    def size(self) -> int:
-        return self.c.shape[0]
 
 
 @dataclass(frozen=True)
@@ -66,209 +62,293 @@ class BatchResult:
     zone: np.ndarray
 
 
-def pack_batch(problems: Sequence[DeviationProblem]) -> PackedBatch:
-    """Pack problems of one constraint mode into arrays."""
-    if not problems:
-        raise ValueError("problems: empty batch")
-    modes = {p.constraint for p in problems}
-    if len(modes) != 1:
-        raise ValueError("problems: a batch must share one constraint mode")
-    B = len(problems)
-    Z = max(1, max(len(p.zones) for p in problems))
-    E = max([3] + [z.A.shape[0] for p in problems for z in p.zones])
-    A = np.zeros((B, Z, E, 2))
-    b = np.ones((B, Z, E))
-    V = np.zeros((B, Z, E, 2))
-    W = np.zeros((B, Z, E, 2))
-    valid = np.zeros((B, Z), bool)
-    coh = np.full((B, Z), np.nan)
-    for i, p in enumerate(problems):
-        for k, z in enumerate(p.zones):
-            if not z.has_interior:
-                continue
-            n = z.A.shape[0]
-            idx = np.minimum(np.arange(E), n - 1)
-            A[i, k] = z.A[idx]
-            b[i, k] = z.b[idx]
-            V[i, k] = z.vertices[idx]
-            W[i, k] = np.roll(z.vertices, -1, axis=0)[idx]
-            valid[i, k] = True
-            if z.cohesion is not None:
-                coh[i, k] = z.cohesion
-    return PackedBatch(
-        np.array([p.position for p in problems]), np.array([p.velocity for p in problems]),
-        np.array([p.goal for p in problems]), np.array([p.horizon for p in problems]),
-        A, b, V, W, valid, coh, np.array([p.fallback_max_cohesion for p in problems]),
-        modes.pop() == "path", np.array([p.scale for p in problems]))
+@dataclass(frozen=True)
+class FlatBatch:
+    """``B`` problem records concatenated: record ``b`` is ``buf[offsets[b]:offsets[b + 1]]``
+    (layout :data:`comet_opt.solvers.exact.RECORD_HEAD`)."""
+
+    buf: np.ndarray        # float64, all records
+    offsets: np.ndarray    # (B + 1,) int64
+
+    @property
+    def size(self) -> int:
+        return self.offsets.shape[0] - 1
+
+    @classmethod
+    def from_arrays(cls, position, velocity, goal, horizon, zone_counts, edge_counts,
+                    normals, starts, ends, cohesion=None, path=False,
+                    fallback_max_cohesion=math.inf) -> FlatBatch:
+        """A batch straight from arrays (no :class:`DeviationProblem` objects).
+
+        Parameters
+        ----------
+        position : array_like (B, 2)
+            Robot positions ``c`` (m).
+        velocity : array_like (B, 2)
+            Robot velocities ``v_rob`` (m/s), non-zero.
+        goal : array_like (B, 2)
+            Goals ``g`` (m).
+        horizon : array_like (B,) or float
+            ``t_h`` (s), > 0.
+        zone_counts : array_like (B,) int
+            Zones (with interior) of each problem, in order.
+        edge_counts : array_like (K,) int
+            Edges of each zone (>= 3), zones of problem 0 first.
+        normals, starts, ends : array_like (E, 2)
+            Per edge: unit outward normal, start and end vertex, counter-clockwise per zone
+            (as :class:`~comet_opt.core.problem.Zone` stores them: ``A``, ``vertices`` and
+            the next vertex).
+        cohesion : array_like (K,), optional
+            Zone cohesions, nan for individuals (default: all individuals).
+        path : bool or array_like (B,)
+            Constraint mode per problem (True: ``path``).
+        fallback_max_cohesion : float or array_like (B,)
+            Cap on the cohesion of fallback candidates.
+        """
+        c = np.asarray(position, float).reshape(-1, 2)
+        B = c.shape[0]
+        nz = np.asarray(zone_counts, np.int64).reshape(B)
+        ne = np.asarray(edge_counts, np.int64).reshape(-1)
+        K = ne.shape[0]
+        if int(nz.sum()) != K:
+            raise ValueError("zone_counts: must add up to the number of zones")
+        if K and int(ne.min()) < 3:
+            raise ValueError("edge_counts: a zone with interior has at least 3 edges")
+        E = int(ne.sum())
+        coh = np.full(K, np.nan) if cohesion is None else np.asarray(cohesion, float)
+        zone_of = np.repeat(np.arange(B), nz)                       # problem of each zone
+        zfirst = np.concatenate([[0], np.cumsum(nz)])               # first zone per problem
+        efirst_z = np.concatenate([[0], np.cumsum(ne)])[:-1]        # first edge per zone
+        eprob = np.zeros(B + 1, np.int64)                            # first edge per problem
+        np.add.at(eprob, zone_of + 1, ne)
+        eprob = np.cumsum(eprob)
+        head = np.empty((B, RECORD_HEAD))
+        head[:, 0:2] = c
+        head[:, 2:4] = np.asarray(velocity, float).reshape(B, 2)
+        head[:, 4:6] = np.asarray(goal, float).reshape(B, 2)
+        head[:, 6] = np.broadcast_to(np.asarray(horizon, float), B)
+        head[:, 7] = np.broadcast_to(np.asarray(fallback_max_cohesion, float), B)
+        head[:, 8] = np.broadcast_to(np.asarray(path, bool), B).astype(float)
+        head[:, 9] = nz
+        head[:, 10] = eprob[1:] - eprob[:-1]
+        rows = np.empty((K, RECORD_ZONE))
+        rows[:, 0] = efirst_z - eprob[zone_of]
+        rows[:, 1] = ne
+        rows[:, 2] = coh
+        rows[:, 3] = np.arange(K) - zfirst[zone_of]
+        edges = np.empty((E, RECORD_EDGE))
+        edges[:, 0:2] = np.asarray(normals, float).reshape(E, 2)
+        edges[:, 2:4] = np.asarray(starts, float).reshape(E, 2)
+        edges[:, 4:6] = np.asarray(ends, float).reshape(E, 2)
+        size = RECORD_HEAD + RECORD_ZONE * nz + RECORD_EDGE * head[:, 10].astype(np.int64)
+        offsets = np.concatenate([[0], np.cumsum(size)]).astype(np.int64)
+        buf = np.empty(int(offsets[-1]))
+        # scatter: head, then zone rows, then edge rows of each problem
+        idx_h = offsets[:-1, None] + np.arange(RECORD_HEAD)
+        buf[idx_h] = head
+        z0 = offsets[zone_of] + RECORD_HEAD + RECORD_ZONE * (np.arange(K) - zfirst[zone_of])
+        buf[z0[:, None] + np.arange(RECORD_ZONE)] = rows
+        edge_prob = np.repeat(np.arange(B), head[:, 10].astype(np.int64))
+        e_local = np.arange(E) - eprob[edge_prob]
+        e0 = offsets[edge_prob] + RECORD_HEAD + RECORD_ZONE * nz[edge_prob] + \
+            RECORD_EDGE * e_local
+        buf[e0[:, None] + np.arange(RECORD_EDGE)] = edges
+        return cls(buf, offsets)
 
 
-def _wrap(a):
-    w = np.mod(a + np.pi, 2 * np.pi) - np.pi
-    return np.where(w == -np.pi, np.pi, w)
+def pack_flat(problems: Sequence[DeviationProblem]) -> FlatBatch:
+    """Concatenate the problems' records (any constraint modes, any sizes, no padding)."""
+    recs = [p.__dict__.get("_record") for p in problems]
+    recs = [record(p) if r is None else r for p, r in zip(problems, recs, strict=True)]
+    sizes = np.fromiter((r.shape[0] for r in recs), np.int64, len(recs))
+    offsets = np.zeros(len(recs) + 1, np.int64)
+    np.cumsum(sizes, out=offsets[1:])
+    buf = np.concatenate(recs) if recs else np.zeros(0)
+    return FlatBatch(buf, offsets)
 
 
-def _pick(phis, ok, phi_g, has_goal):
-    """Best admissible column per row; returns (found, index)."""
-    dist = np.where(has_goal[:, None], np.abs(_wrap(phis - phi_g[:, None])), 0.0)
-    dist = np.where(ok, dist, np.inf)
-    best = dist.min(axis=1)
-    near = ok & (dist <= best[:, None] + 1e-12)
-    key = np.where(near, np.round(np.abs(phis), 12) - 1e-13 * (phis > 0), np.inf)
-    return np.isfinite(best), np.argmin(key, axis=1)
+def _has_kernel() -> bool:
+    return importlib.util.find_spec("numba") is not None
 
 
-def _membership(A, b, c, r, U, path, tol):
-    """Blocked (in the batch's mode) and closed-inside flags, ``(B, Z, T)``, of the targets in
-    directions ``U`` (B, T, 2) for zones ``A`` (B, Z, E, 2), ``b`` (B, Z, E)."""
-    Px = (c[:, 0:1] + r[:, None] * U[..., 0])[:, None, None, :]       # (B, 1, 1, T)
-    Py = (c[:, 1:2] + r[:, None] * U[..., 1])[:, None, None, :]
-    S = A[..., 0, None] * Px
-    S += A[..., 1, None] * Py
-    S -= b[..., None]
-    Smax = S.max(axis=2)                                              # (B, Z, T)
-    inside = Smax <= tol[:, None, None]
-    if not path:
-        return Smax < -tol[:, None, None], inside
-    num = (b - np.einsum("bzek,bk->bze", A, c))[..., None]           # (B, Z, E, 1)
-    den = A[..., 0, None] * U[:, None, None, :, 0]
-    den += A[..., 1, None] * U[:, None, None, :, 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = num / den
-    up = np.where(den > 1e-15, ratio, np.inf).min(axis=2)
-    lo = np.where(den < -1e-15, ratio, -np.inf).max(axis=2)
-    bad = ((np.abs(den) <= 1e-15) & (num <= tol[:, None, None, None])).any(axis=2)
-    Uc = np.minimum(up, r[:, None, None])
-    Lc = np.maximum(lo, 0.0)
-    return (Uc - Lc > tol[:, None, None]) & ~bad, inside
+def solve_flat(batch: FlatBatch, threads: int | None = None) -> BatchResult:
+    """Solve every problem of ``batch`` (compiled, parallel over problems; ``threads`` caps
+    the threads, default one per core). Without numba, the numpy reference in a loop."""
+    if _has_kernel():
+        from .exact_numba import solve_records
+
+        mode, phi, zone, obj = solve_records(batch.buf, batch.offsets, threads)
+        return BatchResult(mode, phi, obj, zone)
+    return _solve_flat_reference(batch)
 
 
-def solve_batch(batch: PackedBatch) -> BatchResult:
-    """Solve every problem of ``batch`` exactly (vectorised over problems)."""
-    c, v, g = batch.c, batch.v, batch.g
+def _solve_flat_reference(batch: FlatBatch) -> BatchResult:
     B = batch.size
-    r = np.hypot(v[:, 0], v[:, 1]) * batch.h                          # (B,)
-    alpha0 = np.arctan2(v[:, 1], v[:, 0])
-    dg = g - c
-    has_goal = np.hypot(dg[:, 0], dg[:, 1]) > 1e-12
-    phi_g = _wrap(np.arctan2(dg[:, 1], dg[:, 0]) - alpha0)
-    tol = 1e-9 * batch.scale
-    # cuts: circle against every edge (a quadratic in the edge parameter)
-    rel = batch.V - c[:, None, None, :]
-    e = batch.W - batch.V
-    qa = np.einsum("bzek,bzek->bze", e, e)
-    qb = np.einsum("bzek,bzek->bze", e, rel)
-    d2 = np.einsum("bzek,bzek->bze", rel, rel)
-    qc = d2 - (r * r)[:, None, None]
-    disc = qb * qb - qa * qc
-    sq = np.sqrt(np.maximum(disc, 0.0))
-    ok = (disc >= -1e-12 * qa * (r * r)[:, None, None]) & batch.valid[..., None]
-    parts = []
-    has_cut = np.zeros(batch.valid.shape, bool)                       # (B, Z)
-    for sign in (-1.0, 1.0):
-        t = (-qb + sign * sq) / np.where(qa > 0, qa, 1.0)
-        m = ok & (t >= -1e-12) & (t <= 1 + 1e-12)
-        has_cut |= m.any(axis=2)
-        P = rel + t[..., None] * e
-        parts.append(np.where(m, np.arctan2(P[..., 1], P[..., 0]), np.nan).reshape(B, -1))
-    if batch.path:
-        m = batch.valid[..., None] & (d2 <= (r * r)[:, None, None] * (1 + 1e-12)) & (d2 > 1e-24)
-        has_cut |= m.any(axis=2)
-        parts.append(np.where(m, np.arctan2(rel[..., 1], rel[..., 0]), np.nan).reshape(B, -1))
-    cuts = np.concatenate(parts, axis=1)
-    # compact: move the real cuts to the front and drop the columns no problem uses
-    valid_cut = np.isfinite(cuts)
-    k_max = int(valid_cut.sum(axis=1).max()) if cuts.size else 0
-    if k_max < cuts.shape[1]:
-        order = np.argsort(~valid_cut, axis=1, kind="stable")[:, :k_max]
-        cuts = np.take_along_axis(cuts, order, axis=1)
-    cuts = _wrap(cuts - alpha0[:, None])
-    phis = np.concatenate([np.zeros((B, 1)), np.where(has_goal, phi_g, 0.0)[:, None], cuts],
-                          axis=1)                                     # (B, T)
-    finite = np.isfinite(phis)
-    phis = np.where(finite, phis, 0.0)
-    a = alpha0[:, None] + phis
-    U = np.stack([np.cos(a), np.sin(a)], axis=-1)                     # (B, T, 2)
-    # A zone without cuts is in one state on the whole circle: test it at phi = 0 only, and
-    # give the full (zone x edge x test point) evaluation to the zones with cuts.
-    blocked0, inside0 = _membership(batch.A, batch.b, c, r, U[:, :1], batch.path, tol)
-    blocked = np.repeat(blocked0 & batch.valid[..., None], phis.shape[1], axis=2)
-    inside = np.repeat(inside0 & batch.valid[..., None], phis.shape[1], axis=2)
-    z_cut = int(has_cut.sum(axis=1).max()) if has_cut.size else 0
-    if z_cut:
-        zsel = np.argsort(~has_cut, axis=1, kind="stable")[:, :z_cut]   # (B, Zc)
-        A_c = np.take_along_axis(batch.A, zsel[:, :, None, None], axis=1)
-        b_c = np.take_along_axis(batch.b, zsel[:, :, None], axis=1)
-        bl_c, in_c = _membership(A_c, b_c, c, r, U, batch.path, tol)
-        ok_c = np.take_along_axis(batch.valid, zsel, axis=1)[..., None]
-        np.put_along_axis(blocked, zsel[:, :, None], bl_c & ok_c, axis=1)
-        np.put_along_axis(inside, zsel[:, :, None], in_c & ok_c, axis=1)
-    nblocked = blocked.sum(axis=1)                                    # (B, T)
-    mode = np.full(B, _INFEASIBLE)
-    pick = np.zeros(B, int)
-    zone = np.full(B, -1)
-    free0 = nblocked[:, 0] == 0
-    mode[free0] = _FREE
-    found, idx = _pick(phis, (nblocked == 0) & finite, phi_g, has_goal)
-    sel = ~free0 & found
-    mode[sel] = _AVOID
-    pick[sel] = idx[sel]
-    pending = ~free0 & ~found
-    if pending.any():
-        coh = np.where(batch.valid & (batch.cohesion <= batch.cap[:, None]), batch.cohesion,
-                       np.nan)
-        key = np.where(np.isnan(coh), np.inf, coh)
-        order = np.argsort(key, axis=1, kind="stable")                # ties: lower index
-        rows = np.arange(B)
-        for j in range(order.shape[1]):
-            m = order[:, j]
-            cand = pending & np.isfinite(key[rows, m])
-            if not cand.any():
-                continue
-            others = nblocked - blocked[rows, m, :] > 0
-            feas = inside[rows, m, :] & ~others & finite & cand[:, None]
-            f, ix = _pick(phis, feas, phi_g, has_goal)
-            sel = cand & f
-            mode[sel] = _FALLBACK
-            pick[sel] = ix[sel]
-            zone[sel] = m[sel]
-            pending &= ~sel
-    phi = np.where(mode == _INFEASIBLE, np.nan, phis[np.arange(B), pick])
-    phi = np.where(mode == _FREE, 0.0, phi)
-    ang = alpha0 + phi
-    tgt = c + r[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    obj = np.hypot(*(tgt - g).T)
+    mode = np.empty(B, np.int64)
+    phi = np.full(B, np.nan)
+    obj = np.full(B, np.nan)
+    zone = np.full(B, -1, np.int64)
+    for b, p in enumerate(_problems_of(batch)):
+        r = solve_reference(p)
+        mode[b] = MODE_NAMES.index(r.mode)
+        if r.phi is not None:
+            phi[b], obj[b] = r.phi, r.objective
+        if r.zone is not None:
+            zone[b] = r.zone
     return BatchResult(mode, phi, obj, zone)
 
 
-def solve_many(problems: Sequence[DeviationProblem], chunk: int = 512
-               ) -> list[DeviationResult]:
-    """Solve a list of problems in chunks; results as :class:`DeviationResult` objects."""
-    groups: dict[str, list[int]] = {}
-    for i, p in enumerate(problems):
-        groups.setdefault(p.constraint, []).append(i)
-    results: list[DeviationResult | None] = [None] * len(problems)
-    for idxs in groups.values():
-        for s in range(0, len(idxs), chunk):
-            part = idxs[s:s + chunk]
-            res = solve_batch(pack_batch([problems[i] for i in part]))
-            for j, i in enumerate(part):
-                m = MODE_NAMES[int(res.mode[j])]
-                if m == "infeasible":
-                    results[i] = DeviationResult(m, None, None, None, None, None,
-                                                 solver="batched", status="infeasible")
-                    continue
-                phi = float(res.phi[j])
-                results[i] = DeviationResult(
-                    m, phi, problems[i].point(phi), int(res.zone[j]) if m == "fallback"
-                    else None, float(res.objective[j]), None, solver="batched")
-    return [r for r in results if r is not None]
+def _problems_of(batch: FlatBatch):
+    """The records of a batch as problems again (the reference path without numba)."""
+    from comet_opt.core.problem import Zone
+
+    for b in range(batch.size):
+        rec = batch.buf[batch.offsets[b]:batch.offsets[b + 1]]
+        K, E = int(rec[9]), int(rec[10])
+        rows = rec[RECORD_HEAD:RECORD_HEAD + RECORD_ZONE * K].reshape(K, RECORD_ZONE)
+        edges = rec[RECORD_HEAD + RECORD_ZONE * K:].reshape(E, RECORD_EDGE)
+        n = int(rows[:, 3].max()) + 1 if K else 0
+        zones = [Zone([[0.0, 0.0]])] * n                          # no interior: blocks nothing
+        for first, cnt, coh, k in rows:
+            V = edges[int(first):int(first + cnt), 2:4]
+            zones[int(k)] = Zone(V, None if math.isnan(coh) else float(coh))
+        yield DeviationProblem(rec[0:2], rec[2:4], rec[4:6], float(rec[6]), tuple(zones),
+                               "path" if rec[8] else "endpoint", float(rec[7]))
+
+
+@dataclass(frozen=True)
+class PackedBatch:
+    """``B`` problems as padded arrays (see the module docstring), for the torch solver."""
+
+    c: np.ndarray          # (B, 2)
+    v: np.ndarray          # (B, 2)
+    g: np.ndarray          # (B, 2)
+    h: np.ndarray          # (B,)
+    A: np.ndarray          # (B, Z, E, 2)
+    V: np.ndarray          # (B, Z, E, 2) edge starts
+    W: np.ndarray          # (B, Z, E, 2) edge ends
+    valid: np.ndarray      # (B, Z) the slot holds a zone with interior
+    edge_valid: np.ndarray  # (B, Z, E) the slot holds a real edge (not a repeat)
+    cohesion: np.ndarray   # (B, Z) nan for individuals and empty slots
+    index: np.ndarray      # (B, Z) zone index in the problem (-1: empty slot)
+    cap: np.ndarray        # (B,) fallback_max_cohesion
+    path: np.ndarray       # (B,) bool, constraint mode per problem
+    flat: FlatBatch = field(repr=False)
+
+    @property
+    def size(self) -> int:
+        return self.c.shape[0]
+
+    @property
+    def b(self) -> np.ndarray:
+        """``(B, Z, E)`` offsets ``A . V`` (padding repeats the last half-space)."""
+        return np.einsum("bzek,bzek->bze", self.A, self.V)
+
+
+def _pad(flat: FlatBatch) -> PackedBatch:
+    """The padded layout of a flat batch (vectorised scatter, no loop over problems)."""
+    buf, off = flat.buf, flat.offsets
+    B = flat.size
+    nz = buf[off[:-1] + 9].astype(np.int64)
+    Z = max(1, int(nz.max()) if B else 1)
+    zone_of = np.repeat(np.arange(B), nz)
+    slot = np.arange(zone_of.size) - np.concatenate([[0], np.cumsum(nz)])[zone_of]
+    zrow = off[zone_of] + RECORD_HEAD + RECORD_ZONE * slot
+    first = buf[zrow].astype(np.int64)
+    cnt = buf[zrow + 1].astype(np.int64)
+    E = max(3, int(cnt.max()) if cnt.size else 3)
+    ebase = off[zone_of] + RECORD_HEAD + RECORD_ZONE * nz[zone_of]
+    j = np.minimum(np.arange(E)[None, :], cnt[:, None] - 1)              # (K, E) repeat last
+    eidx = ebase[:, None] + RECORD_EDGE * (first[:, None] + j)           # (K, E)
+    rows = buf[eidx[..., None] + np.arange(RECORD_EDGE)]                 # (K, E, 6)
+    A = np.zeros((B, Z, E, 2))
+    V = np.zeros((B, Z, E, 2))
+    W = np.zeros((B, Z, E, 2))
+    A[zone_of, slot] = rows[..., 0:2]
+    V[zone_of, slot] = rows[..., 2:4]
+    W[zone_of, slot] = rows[..., 4:6]
+    valid = np.zeros((B, Z), bool)
+    valid[zone_of, slot] = True
+    edge_valid = np.zeros((B, Z, E), bool)
+    edge_valid[zone_of, slot] = np.arange(E)[None, :] < cnt[:, None]
+    coh = np.full((B, Z), np.nan)
+    coh[zone_of, slot] = buf[zrow + 2]
+    index = np.full((B, Z), -1, np.int64)
+    index[zone_of, slot] = buf[zrow + 3].astype(np.int64)
+    head = buf[off[:-1, None] + np.arange(RECORD_HEAD)] if B else np.zeros((0, RECORD_HEAD))
+    return PackedBatch(head[:, 0:2].copy(), head[:, 2:4].copy(), head[:, 4:6].copy(),
+                       head[:, 6].copy(), A, V, W, valid, edge_valid, coh, index,
+                       head[:, 7].copy(),
+                       head[:, 8] != 0.0, flat)
+
+
+def pack_batch(problems: Sequence[DeviationProblem]) -> PackedBatch:
+    """Pack problems into one padded batch (every problem padded to the largest)."""
+    if not problems:
+        raise ValueError("problems: empty batch")
+    return _pad(pack_flat(problems))
+
+
+def _bucket(n: np.ndarray) -> np.ndarray:
+    """Size class: the next power of two (1, 2, 4, 8, ...)."""
+    return np.where(n <= 1, 0, np.ceil(np.log2(np.maximum(n, 1)))).astype(np.int64)
+
+
+def pack_buckets(problems: Sequence[DeviationProblem], max_batch: int = 4096
+                 ) -> list[tuple[np.ndarray, PackedBatch]]:
+    """Problems grouped by size class (zones, then edges per zone, each to the next power of
+    two) and padded per group: ``[(indices into problems, batch), ...]``, at most
+    ``max_batch`` problems per batch."""
+    if not problems:
+        return []
+    flat = pack_flat(problems)
+    buf, off = flat.buf, flat.offsets
+    nz = buf[off[:-1] + 9].astype(np.int64)
+    ne = buf[off[:-1] + 10].astype(np.int64)
+    per_zone = np.where(nz > 0, -(-ne // np.maximum(nz, 1)), 0)
+    keys = _bucket(nz) * 64 + _bucket(per_zone)
+    out = []
+    for k in np.unique(keys):
+        idx = np.flatnonzero(keys == k)
+        for s in range(0, idx.size, max_batch):
+            part = idx[s:s + max_batch]
+            out.append((part, pack_batch([problems[i] for i in part])))
+    return out
+
+
+def solve_batch(batch: PackedBatch | FlatBatch, threads: int | None = None) -> BatchResult:
+    """Solve every problem of ``batch`` exactly (the compiled kernel on its flat records)."""
+    return solve_flat(batch.flat if isinstance(batch, PackedBatch) else batch, threads)
+
+
+def _result(p: DeviationProblem, res: BatchResult, j: int, name: str,
+            dt: float) -> DeviationResult:
+    m = MODE_NAMES[int(res.mode[j])]
+    if m == "infeasible":
+        return DeviationResult(m, None, None, None, None, None, solver=name,
+                               status="infeasible", solve_time=dt)
+    phi = float(res.phi[j])
+    return DeviationResult(m, phi, p.point(phi), int(res.zone[j]) if m == "fallback" else None,
+                           float(res.objective[j]), None, solver=name, solve_time=dt)
+
+
+def solve_many(problems: Sequence[DeviationProblem], chunk: int = 65536,
+               threads: int | None = None) -> list[DeviationResult]:
+    """Solve a list of problems (any modes and sizes) in chunks; results as
+    :class:`DeviationResult` objects (``solve_time`` is the chunk's time per problem)."""
+    out: list[DeviationResult] = []
+    for s in range(0, len(problems), chunk):
+        part = problems[s:s + chunk]
+        t0 = time.perf_counter()
+        res = solve_flat(pack_flat(part), threads)
+        dt = (time.perf_counter() - t0) / max(1, len(part))
+        out += [_result(p, res, j, "batched", dt) for j, p in enumerate(part)]
+    return out
 
 
 def solve(problem: DeviationProblem) -> DeviationResult:
     """One problem through the batched code path (registered as ``batched``)."""
-    import time
-
     t0 = time.perf_counter()
-    res = solve_many([problem])[0]
+    res = solve_many([problem], threads=1)[0]
     res.solve_time = time.perf_counter() - t0
     return res

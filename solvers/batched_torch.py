@@ -1,6 +1,7 @@
 """The batched exact deviation solver in torch (extra ``[torch]``): GPU when present, else CPU.
 
-The same algorithm, padding and tolerances as the numpy version
+The same algorithm, tie-breaks and tolerances as the exact solver
+:mod:`comet_opt.solvers.exact` and the CPU batched solver
 :func:`comet_opt.solvers.batched.solve_batch` (SPEC §6): for every problem of the batch the
 cut angles of the circle ``p(phi) = c + R(phi) v_rob t_h`` against every zone edge are computed
 in closed form, admissibility is tested at ``phi = 0``, at the goal direction and at every cut,
@@ -9,8 +10,9 @@ modes ``free``, ``avoid`` (eqs. 15-16), ``fallback`` (eqs. 17-18, candidates in 
 cohesion) and ``infeasible`` tried in order. Everything runs in float64 so the answers agree
 with numpy's to rounding; :func:`compare_with_numpy` measures that agreement.
 
-Batches are packed by :func:`comet_opt.solvers.batched.pack_batch` (numpy) and moved to the
-device once; :func:`solve_batch_torch` then runs without Python loops over problems.
+Batches are packed by :func:`comet_opt.solvers.batched.pack_buckets` (vectorised, grouped by
+size so that each bucket is padded to its own largest problem) and moved to the device once;
+:func:`solve_batch_torch` then runs without Python loops over problems.
 """
 
 from __future__ import annotations
@@ -22,9 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from comet_opt.core.problem import DeviationProblem, DeviationResult
+from comet_opt.core.problem import TOL_REL, TOL_ULP, DeviationProblem, DeviationResult
 
-from .batched import MODE_NAMES, BatchResult, PackedBatch, pack_batch
+from .batched import MODE_NAMES, BatchResult, PackedBatch, pack_buckets, solve_batch
 
 __all__ = ["default_device", "solve_batch_torch", "solve_many_torch", "solve",
            "compare_with_numpy", "Agreement"]
@@ -38,23 +40,14 @@ def default_device() -> torch.device:
 
 
 def _wrap(a: torch.Tensor) -> torch.Tensor:
+    """(a + pi) mod 2 pi - pi, in [-pi, pi) (as the reference's cut angles)."""
+    return torch.remainder(a + torch.pi, 2 * torch.pi) - torch.pi
+
+
+def _wrap_pi(a: torch.Tensor) -> torch.Tensor:
     """Wrap to (-pi, pi] (SPEC §1)."""
-    w = torch.remainder(a + torch.pi, 2 * torch.pi) - torch.pi
+    w = _wrap(a)
     return torch.where(w == -torch.pi, torch.full_like(w, torch.pi), w)
-
-
-def _pick(phis, ok, phi_g, has_goal):
-    """Best admissible column per row: nearest the goal direction, then smaller ``|phi|``,
-    then ``phi > 0`` (SPEC §6). Returns (found, index)."""
-    dist = torch.where(has_goal[:, None], torch.abs(_wrap(phis - phi_g[:, None])),
-                       torch.zeros_like(phis))
-    inf = torch.full_like(dist, torch.inf)
-    dist = torch.where(ok, dist, inf)
-    best = dist.min(dim=1).values
-    near = ok & (dist <= best[:, None] + 1e-12)
-    key = torch.where(near, torch.round(torch.abs(phis), decimals=12)
-                      - 1e-13 * (phis > 0).to(phis.dtype), inf)
-    return torch.isfinite(best), torch.argmin(key, dim=1)
 
 
 def _tensors(batch: PackedBatch, device: torch.device) -> dict[str, torch.Tensor]:
@@ -62,105 +55,135 @@ def _tensors(batch: PackedBatch, device: torch.device) -> dict[str, torch.Tensor
     return {
         "c": torch.as_tensor(batch.c, **f), "v": torch.as_tensor(batch.v, **f),
         "g": torch.as_tensor(batch.g, **f), "h": torch.as_tensor(batch.h, **f),
-        "A": torch.as_tensor(batch.A, **f), "b": torch.as_tensor(batch.b, **f),
-        "V": torch.as_tensor(batch.V, **f), "W": torch.as_tensor(batch.W, **f),
+        "A": torch.as_tensor(batch.A, **f), "V": torch.as_tensor(batch.V, **f),
+        "W": torch.as_tensor(batch.W, **f),
         "valid": torch.as_tensor(batch.valid, device=device),
+        "edge_valid": torch.as_tensor(batch.edge_valid, device=device),
         "cohesion": torch.as_tensor(batch.cohesion, **f), "cap": torch.as_tensor(batch.cap, **f),
-        "scale": torch.as_tensor(batch.scale, **f),
+        "index": torch.as_tensor(batch.index, device=device),
+        "path": torch.as_tensor(batch.path, device=device),
     }
 
 
-@torch.no_grad()
-def solve_batch_torch(batch: PackedBatch, device: torch.device | str | None = None
-                      ) -> BatchResult:
-    """Solve every problem of ``batch`` exactly on ``device`` (default :func:`default_device`).
+def _geometry(T: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Radius, heading, the local tolerance (exact.local_tolerance), the goal direction and the
+    edge offsets relative to the robot."""
+    c, v, V = T["c"], T["v"], T["V"]
+    r = torch.hypot(v[:, 0], v[:, 1]) * T["h"]                            # (B,)
+    heading = torch.atan2(v[:, 1], v[:, 0])
+    big = torch.full_like(V[..., 0], torch.inf)
+    vz = T["valid"][..., None]
+    lo = torch.where(vz[..., None], V, big[..., None]).amin(dim=2)        # (B, Z, 2)
+    hi = torch.where(vz[..., None], V, -big[..., None]).amax(dim=2)
+    rr = r[:, None, None]
+    meets = T["valid"] & (lo <= c[:, None] + rr).all(-1) & (hi >= c[:, None] - rr).all(-1)
+    amax = torch.where(vz, V.abs().amax(dim=-1), torch.zeros_like(big)).amax(dim=2)   # (B, Z)
+    x = torch.maximum(c.abs().amax(dim=1) + r,
+                      torch.where(meets, amax, torch.zeros_like(amax)).amax(dim=1))
+    tol = TOL_REL * r + TOL_ULP * x
+    dg = T["g"] - c
+    has_goal = torch.hypot(dg[:, 0], dg[:, 1]) > tol
+    phi_g = torch.where(has_goal, _wrap_pi(torch.atan2(dg[:, 1], dg[:, 0]) - heading),
+                        torch.zeros_like(r))
+    rel = V - c[:, None, None, :]
+    bl = torch.einsum("bzek,bzek->bze", T["A"], rel)                     # n . (V - c)
+    return {"r": r, "heading": heading, "tol": tol, "atol": tol / r, "has_goal": has_goal,
+            "phi_g": phi_g, "rel": rel, "bl": bl}
 
-    Returns the numpy :class:`~comet_opt.solvers.batched.BatchResult` (on the host).
-    """
-    dev = default_device() if device is None else torch.device(device)
-    T_ = _tensors(batch, dev)
-    c, v, g = T_["c"], T_["v"], T_["g"]
-    valid = T_["valid"]
-    B = c.shape[0]
-    r = torch.hypot(v[:, 0], v[:, 1]) * T_["h"]                          # (B,) radius
-    alpha0 = torch.atan2(v[:, 1], v[:, 0])                               # heading of v_rob
-    dg = g - c
-    has_goal = torch.hypot(dg[:, 0], dg[:, 1]) > 1e-12
-    phi_g = _wrap(torch.atan2(dg[:, 1], dg[:, 0]) - alpha0)
-    tol = 1e-9 * T_["scale"]
-    # cut angles: the circle against every edge, |rel + t e|^2 = r^2 for t in [0, 1]
-    rel = T_["V"] - c[:, None, None, :]
-    e = T_["W"] - T_["V"]
-    qa = torch.einsum("bzek,bzek->bze", e, e)
-    qb = torch.einsum("bzek,bzek->bze", e, rel)
-    d2 = torch.einsum("bzek,bzek->bze", rel, rel)
-    r2 = (r * r)[:, None, None]
-    qc = d2 - r2
-    disc = qb * qb - qa * qc
-    sq = torch.sqrt(torch.clamp(disc, min=0.0))
-    ok = (disc >= -1e-12 * qa * r2) & valid[..., None]
-    nan = torch.tensor(torch.nan, dtype=torch.float64, device=dev)
+
+def _cuts(T: dict[str, torch.Tensor], G: dict[str, torch.Tensor]) -> torch.Tensor:
+    """``(B, C)`` candidate deviations: 0, the goal direction, then the cuts in the reference's
+    order (exact.cut_angles: + crossings, - crossings, path-mode vertex directions); nan pads."""
+    A, r, tol, rel = T["A"], G["r"], G["tol"], G["rel"]
+    B = r.shape[0]
+    rr, tt = r[:, None, None], tol[:, None, None]
+    s = G["bl"] / rr
+    real = T["edge_valid"]
+    hit = real & (s.abs() <= 1.0 + tt / rr)
+    ac = torch.arccos(torch.clamp(s, -1.0, 1.0))
+    w = rr * torch.sqrt(torch.clamp(1.0 - s * s, min=0.0))
+    tc = A[..., 1] * rel[..., 0] - A[..., 0] * rel[..., 1]               # -T . (V - c)
+    L = torch.hypot(T["W"][..., 0] - T["V"][..., 0], T["W"][..., 1] - T["V"][..., 1])
+    beta = torch.atan2(A[..., 1], A[..., 0])
+    nan = torch.full_like(s, torch.nan)
     parts = []
-    for sign in (-1.0, 1.0):
-        t = (-qb + sign * sq) / torch.where(qa > 0, qa, torch.ones_like(qa))
-        m = ok & (t >= -1e-12) & (t <= 1 + 1e-12)
-        P = rel + t[..., None] * e
-        parts.append(torch.where(m, torch.atan2(P[..., 1], P[..., 0]), nan).reshape(B, -1))
-    if batch.path:                         # path mode: vertices inside the disk bound shadows
-        m = valid[..., None] & (d2 <= r2 * (1 + 1e-12)) & (d2 > 1e-24)
-        parts.append(torch.where(m, torch.atan2(rel[..., 1], rel[..., 0]), nan).reshape(B, -1))
+    for sign in (1.0, -1.0):
+        t_ = tc + sign * w
+        ok = hit & (t_ >= -tt) & (t_ <= L + tt)
+        parts.append(torch.where(ok, beta + sign * ac, nan).reshape(B, -1))
+    d2 = rel[..., 0] ** 2 + rel[..., 1] ** 2
+    vert = real & T["path"][:, None, None] & (d2 <= (rr + tt) ** 2) & (d2 > tt * tt)
+    parts.append(torch.where(vert, torch.atan2(rel[..., 1], rel[..., 0]), nan).reshape(B, -1))
     cuts = torch.cat(parts, dim=1)
-    # compact: the real cuts to the front, drop the columns no problem of the batch uses
-    valid_cut = torch.isfinite(cuts)
+    valid_cut = torch.isfinite(cuts)              # the real cuts to the front, order kept
     k_max = int(valid_cut.sum(dim=1).max()) if cuts.numel() else 0
-    if k_max < cuts.shape[1]:
-        order = torch.sort((~valid_cut).to(torch.int8), dim=1, stable=True).indices[:, :k_max]
-        cuts = torch.gather(cuts, 1, order)
-    cuts = _wrap(cuts - alpha0[:, None])
-    phis = torch.cat([torch.zeros((B, 1), dtype=torch.float64, device=dev),
-                      torch.where(has_goal, phi_g, torch.zeros_like(phi_g))[:, None], cuts],
-                     dim=1)                                              # (B, T) candidates
-    finite = torch.isfinite(phis)
-    phis = torch.where(finite, phis, torch.zeros_like(phis))
-    a = alpha0[:, None] + phis
-    U = torch.stack([torch.cos(a), torch.sin(a)], dim=-1)                # (B, T, 2)
-    A = T_["A"]
-    Px = (c[:, 0:1] + r[:, None] * U[..., 0])[:, None, None, :]          # (B, 1, 1, T)
-    Py = (c[:, 1:2] + r[:, None] * U[..., 1])[:, None, None, :]
-    S = A[..., 0, None] * Px
-    S += A[..., 1, None] * Py
-    S -= T_["b"][..., None]
-    Smax = S.max(dim=2).values                                           # (B, Z, T)
+    order = torch.sort((~valid_cut).to(torch.int8), dim=1, stable=True).indices[:, :k_max]
+    cuts = torch.gather(cuts, 1, order)
+    cuts = _wrap(cuts - G["heading"][:, None])
+    zeros = torch.zeros((B, 1), dtype=torch.float64, device=r.device)
+    return torch.cat([zeros, G["phi_g"][:, None], cuts], dim=1)
+
+
+def _membership(T: dict[str, torch.Tensor], G: dict[str, torch.Tensor], phis: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(B, Z, C)`` blocked (in each problem's mode) and closed-inside flags, as
+    exact.blocked_mask and exact.inside_mask."""
+    A, r, tol, bl = T["A"], G["r"], G["tol"], G["bl"]
+    a = G["heading"][:, None] + phis
+    den = A[..., 0, None] * torch.cos(a)[:, None, None, :] + \
+        A[..., 1, None] * torch.sin(a)[:, None, None, :]                 # (B, Z, E, C)
+    S = (r[:, None, None, None] * den - bl[..., None]).amax(dim=2)        # (B, Z, C)
     tz = tol[:, None, None]
-    inside = (Smax <= tz) & valid[..., None]
-    if not batch.path:
-        blocked = (Smax < -tz) & valid[..., None]                        # open interior
-    else:                      # the segment [c, p] meets the open zone: clip s in [0, r]
-        num = (T_["b"] - torch.einsum("bzek,bk->bze", A, c))[..., None]
-        den = A[..., 0, None] * U[:, None, None, :, 0]
-        den += A[..., 1, None] * U[:, None, None, :, 1]
-        ratio = num / den
-        inf = torch.full_like(ratio, torch.inf)
-        up = torch.where(den > 1e-15, ratio, inf).min(dim=2).values
-        lo = torch.where(den < -1e-15, ratio, -inf).max(dim=2).values
-        bad = ((torch.abs(den) <= 1e-15) & (num <= tol[:, None, None, None])).any(dim=2)
-        Uc = torch.minimum(up, r[:, None, None])
-        Lc = torch.clamp(lo, min=0.0)
-        blocked = (Uc - Lc > tz) & ~bad & valid[..., None]
-    nblocked = blocked.sum(dim=1)                                         # (B, T)
+    valid = T["valid"][..., None]
+    inside = (S <= tz) & valid
+    end_blocked = S < -tz
+    num = (bl - tol[:, None, None])[..., None]                            # (B, Z, E, 1)
+    ratio = num / den
+    inf = torch.full_like(ratio, torch.inf)
+    hi = torch.minimum(torch.where(den > 0, ratio, inf).amin(dim=2), r[:, None, None])
+    lo = torch.clamp(torch.where(den < 0, ratio, -inf).amax(dim=2), min=0.0)
+    bad = ((den == 0) & (num <= 0)).any(dim=2)
+    path_blocked = (lo < hi) & ~bad
+    blocked = torch.where(T["path"][:, None, None], path_blocked, end_blocked) & valid
+    return blocked, inside
+
+
+def _pick(phis, ok, G):
+    """Best admissible column per row with SPEC §6 ties within the angular tolerance (as
+    exact._pick). Returns (found, index)."""
+    atol = G["atol"][:, None]
+    dist = torch.where(G["has_goal"][:, None], torch.abs(_wrap(phis - G["phi_g"][:, None])),
+                       torch.zeros_like(phis))
+    inf = torch.full_like(dist, torch.inf)
+    dist = torch.where(ok, dist, inf)
+    best = dist.min(dim=1).values
+    near = ok & (dist <= best[:, None] + atol)
+    w = _wrap_pi(phis)
+    mag = torch.where(near, w.abs(), inf)
+    near &= w.abs() <= mag.min(dim=1).values[:, None] + atol
+    pos = near & (w > 0)
+    near = torch.where(pos.any(dim=1, keepdim=True), pos, near)
+    return torch.isfinite(best), torch.argmin(torch.where(near, dist, inf), dim=1)
+
+
+def _modes(T, G, phis, finite, blocked, inside):
+    """Modes tried in order: free, avoid, fallback (ascending cohesion, ties lower index)."""
+    B = phis.shape[0]
+    dev = phis.device
+    nblocked = blocked.sum(dim=1)                                         # (B, C)
     mode = torch.full((B,), _INFEASIBLE, dtype=torch.int64, device=dev)
     pick = torch.zeros(B, dtype=torch.int64, device=dev)
     zone = torch.full((B,), -1, dtype=torch.int64, device=dev)
     free0 = nblocked[:, 0] == 0
     mode[free0] = _FREE
-    found, idx = _pick(phis, (nblocked == 0) & finite, phi_g, has_goal)
+    found, idx = _pick(phis, (nblocked == 0) & finite, G)
     sel = ~free0 & found
     mode[sel] = _AVOID
     pick[sel] = idx[sel]
     pending = ~free0 & ~found
     if bool(pending.any()):
-        coh = T_["cohesion"]
-        cand_ok = valid & (coh <= T_["cap"][:, None])                      # nan compares False
+        coh = T["cohesion"]
+        cand_ok = T["valid"] & (coh <= T["cap"][:, None])                # nan compares False
         key = torch.where(cand_ok, coh, torch.full_like(coh, torch.inf))
         order = torch.sort(key, dim=1, stable=True).indices               # ties: lower index
         rows = torch.arange(B, device=dev)
@@ -171,16 +194,40 @@ def solve_batch_torch(batch: PackedBatch, device: torch.device | str | None = No
                 continue
             others = (nblocked - blocked[rows, m, :].to(nblocked.dtype)) > 0
             feas = inside[rows, m, :] & ~others & finite & cand[:, None]
-            f, ix = _pick(phis, feas, phi_g, has_goal)
+            f, ix = _pick(phis, feas, G)
             sel = cand & f
             mode[sel] = _FALLBACK
             pick[sel] = ix[sel]
-            zone[sel] = m[sel]
+            zone[sel] = T["index"][rows, m][sel]
             pending &= ~sel
+    return mode, pick, zone
+
+
+@torch.no_grad()
+def solve_batch_torch(batch: PackedBatch, device: torch.device | str | None = None
+                      ) -> BatchResult:
+    """Solve every problem of ``batch`` exactly on ``device`` (default :func:`default_device`).
+
+    Steps: tensors on the device, the local geometry and tolerance, the candidate angles
+    (cuts), blocked and inside flags per zone and candidate, the modes in order, the targets.
+    Returns the numpy :class:`~comet_opt.solvers.batched.BatchResult` (on the host).
+    """
+    dev = default_device() if device is None else torch.device(device)
+    T = _tensors(batch, dev)
+    G = _geometry(T)
+    phis = _cuts(T, G)
+    finite = torch.isfinite(phis)
+    phis = torch.where(finite, phis, torch.zeros_like(phis))
+    finite[:, 1] &= G["has_goal"]                   # no goal direction: candidate 1 unused
+    blocked, inside = _membership(T, G, phis)
+    mode, pick, zone = _modes(T, G, phis, finite, blocked, inside)
+    B = phis.shape[0]
     phi = phis[torch.arange(B, device=dev), pick]
-    phi = torch.where(mode == _INFEASIBLE, nan, phi)
+    phi = torch.where(mode == _INFEASIBLE, torch.full_like(phi, torch.nan), phi)
     phi = torch.where(mode == _FREE, torch.zeros_like(phi), phi)
-    ang = alpha0 + phi
+    phi = torch.where(phi <= -torch.pi, torch.full_like(phi, torch.pi), phi)
+    ang = G["heading"] + phi
+    c, g, r = T["c"], T["g"], G["r"]
     tgt = c + r[:, None] * torch.stack([torch.cos(ang), torch.sin(ang)], dim=1)
     obj = torch.hypot(tgt[:, 0] - g[:, 0], tgt[:, 1] - g[:, 1])
     return BatchResult(mode.cpu().numpy(), phi.cpu().numpy(), obj.cpu().numpy(),
@@ -205,20 +252,16 @@ def _to_results(problems: Sequence[DeviationProblem], res: BatchResult, dt: floa
 
 def solve_many_torch(problems: Sequence[DeviationProblem], chunk: int = 4096,
                      device: torch.device | str | None = None) -> list[DeviationResult]:
-    """Solve a list of problems in batches (one per constraint mode and chunk)."""
+    """Solve a list of problems in batches bucketed by size (:func:`pack_buckets`: each
+    bucket padded to its own largest problem), at most ``chunk`` problems per batch."""
     results: list[DeviationResult | None] = [None] * len(problems)
-    groups: dict[str, list[int]] = {}
-    for i, p in enumerate(problems):
-        groups.setdefault(p.constraint, []).append(i)
-    for idxs in groups.values():
-        for s in range(0, len(idxs), chunk):
-            part = idxs[s:s + chunk]
-            probs = [problems[i] for i in part]
-            t0 = time.perf_counter()
-            res = solve_batch_torch(pack_batch(probs), device)
-            dt = (time.perf_counter() - t0) / len(part)
-            for i, r in zip(part, _to_results(probs, res, dt), strict=True):
-                results[i] = r
+    for idx, batch in pack_buckets(problems, chunk):
+        probs = [problems[i] for i in idx]
+        t0 = time.perf_counter()
+        res = solve_batch_torch(batch, device)
+        dt = (time.perf_counter() - t0) / len(idx)
+        for i, r in zip(idx, _to_results(probs, res, dt), strict=True):
+            results[int(i)] = r
     return [r for r in results if r is not None]
 
 
@@ -231,7 +274,7 @@ def solve(problem: DeviationProblem, device: torch.device | str | None = None
 
 @dataclass(frozen=True)
 class Agreement:
-    """Agreement of the torch and numpy batched solvers on a list of problems."""
+    """Agreement of the torch and the CPU batched solvers on a list of problems."""
 
     n: int
     same_mode: int
@@ -246,18 +289,14 @@ class Agreement:
 
 def compare_with_numpy(problems: Sequence[DeviationProblem],
                        device: torch.device | str | None = None) -> Agreement:
-    """Solve ``problems`` with both batched solvers and measure the differences."""
-    from .batched import solve_batch
-
+    """Solve ``problems`` with the torch solver and the CPU batched solver
+    (:func:`~comet_opt.solvers.batched.solve_batch`: the compiled kernel, or the numpy
+    reference without numba) and measure the differences."""
     n = sm = sz = 0
     dphi = dobj = 0.0
-    groups: dict[str, list[DeviationProblem]] = {}
-    for p in problems:
-        groups.setdefault(p.constraint, []).append(p)
-    for probs in groups.values():
-        batch = pack_batch(probs)
+    for _, batch in pack_buckets(problems):
         a, b = solve_batch(batch), solve_batch_torch(batch, device)
-        n += len(probs)
+        n += batch.size
         sm += int(np.sum(a.mode == b.mode))
         sz += int(np.sum((a.mode == b.mode) & (a.zone == b.zone)))
         both = np.isfinite(a.phi) & np.isfinite(b.phi)
@@ -265,5 +304,3 @@ def compare_with_numpy(problems: Sequence[DeviationProblem],
             dphi = max(dphi, float(np.max(np.abs(a.phi[both] - b.phi[both]))))
             dobj = max(dobj, float(np.max(np.abs(a.objective[both] - b.objective[both]))))
     return Agreement(n, sm, sz, dphi, dobj)
-
-

@@ -21,41 +21,125 @@ from __future__ import annotations
 import importlib.util
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 import shapely
 
-from comet_opt.core.problem import DeviationProblem, DeviationResult, wrap_angle
+from comet_opt.core.problem import DeviationProblem, DeviationResult, Zone, wrap_angle
 
-__all__ = ["solve", "solve_reference", "Certificate", "Verification", "verify", "blocked_mask",
-           "inside_mask", "cut_angles", "merge_cuts", "PackedZones"]
+__all__ = ["solve", "solve_reference", "warm_up", "Certificate", "Verification", "verify",
+           "blocked_mask", "inside_mask", "cut_angles", "merge_cuts", "PackedZones", "record",
+           "zone_edges", "RECORD_HEAD", "RECORD_ZONE", "RECORD_EDGE"]
 
 _TWO_PI = 2.0 * math.pi
 _PHI0 = np.zeros(1)
 
 
+#: Layout of a problem's *record*, the one float64 array the compiled kernels read:
+#: ``[c_x, c_y, v_x, v_y, g_x, g_y, t_h, fallback cap, path (1.0 / 0.0), K, E]``, then ``K``
+#: zone rows ``[first edge, edges, cohesion (nan: none), zone index]``, then ``E`` edge rows
+#: ``[n_x, n_y, V_x, V_y, W_x, W_y]`` (unit outward normal, edge start and end). Only zones with
+#: interior are listed.
+RECORD_HEAD = 11
+RECORD_ZONE = 4
+RECORD_EDGE = 6
+
+
+def zone_edges(zone: Zone) -> np.ndarray:
+    """``(n, 6)`` edge rows of a zone with interior (cached on the zone)."""
+    e = zone.__dict__.get("_edges")
+    if e is None:
+        V = zone.vertices
+        e = np.empty((V.shape[0], RECORD_EDGE))
+        e[:, 0:2] = zone.A
+        e[:, 2:4] = V
+        e[:, 4:6] = np.roll(V, -1, axis=0)
+        e.setflags(write=False)
+        zone.__dict__["_edges"] = e               # frozen dataclass: cache by hand
+    return e
+
+
+def record(problem: DeviationProblem) -> np.ndarray:
+    """The problem as one float64 array (:data:`RECORD_HEAD`; cached on the problem)."""
+    rec = problem.__dict__.get("_record")
+    if rec is not None:
+        return rec
+    rows: list[tuple[float, float, float, float]] = []
+    blocks = []
+    n = 0
+    for k, z in enumerate(problem.zones):
+        if z.A.shape[0] < 3:
+            continue
+        e = zone_edges(z)
+        rows.append((n, e.shape[0], math.nan if z.cohesion is None else z.cohesion, k))
+        blocks.append(e.reshape(-1))
+        n += e.shape[0]
+    c, v, g = problem.position, problem.velocity, problem.goal
+    head = np.array([c[0], c[1], v[0], v[1], g[0], g[1], problem.horizon,
+                     problem.fallback_max_cohesion, 1.0 if problem.constraint == "path" else 0.0,
+                     len(rows), n])
+    rec = np.concatenate([head, np.asarray(rows, dtype=float).reshape(-1), *blocks])
+    rec.setflags(write=False)
+    problem.__dict__["_record"] = rec
+    return rec
+
+
 @dataclass(frozen=True)
 class PackedZones:
-    """All edges of all zones with interior, stacked for vectorised tests.
+    """All edges of all zones with interior, stacked for vectorised tests (a view of the
+    problem's :func:`record`).
 
     ``bl`` and ``Vl`` are relative to the robot position ``c``: every decision is made in
     coordinates centred on the robot, so its rounding does not grow with ``|c|`` beyond the
-    rounding of the inputs themselves. ``edges`` and ``table`` hold the same numbers in the
-    layout of the compiled kernel (:mod:`comet_opt.solvers.exact_numba`).
+    rounding of the inputs themselves.
     """
 
-    A: np.ndarray        # (E, 2) unit outward normals
-    b: np.ndarray        # (E,)
-    V: np.ndarray        # (E, 2) edge start vertices
-    W: np.ndarray        # (E, 2) edge end vertices
-    starts: np.ndarray   # (K,) first edge of each packed zone
-    index: np.ndarray    # (K,) zone index in the problem
-    bl: np.ndarray       # (E,) offsets relative to c: n_i . (V_i - c)
-    Vl: np.ndarray       # (E, 2) V - c
-    edges: np.ndarray    # (E, 6) [n_x, n_y, V_x, V_y, W_x, W_y]
-    table: np.ndarray    # (K, 3) [first edge, edge count, cohesion (nan: none)]
+    edges: np.ndarray       # (E, 6) [n_x, n_y, V_x, V_y, W_x, W_y]
+    table: np.ndarray       # (K, 4) [first edge, edges, cohesion (nan: none), zone index]
+    position: np.ndarray    # (2,) the robot position c
+
+    @property
+    def A(self) -> np.ndarray:
+        """``(E, 2)`` unit outward normals."""
+        return self.edges[:, 0:2]
+
+    @property
+    def V(self) -> np.ndarray:
+        """``(E, 2)`` edge start vertices."""
+        return self.edges[:, 2:4]
+
+    @property
+    def W(self) -> np.ndarray:
+        """``(E, 2)`` edge end vertices."""
+        return self.edges[:, 4:6]
+
+    @cached_property
+    def b(self) -> np.ndarray:
+        """``(E,)`` offsets ``n_i . V_i`` (``{z : A z <= b}``)."""
+        return np.einsum("ij,ij->i", self.A, self.V)
+
+    @cached_property
+    def starts(self) -> np.ndarray:
+        """``(K,)`` first edge of each packed zone."""
+        return self.table[:, 0].astype(np.intp)
+
+    @cached_property
+    def index(self) -> np.ndarray:
+        """``(K,)`` zone index in the problem."""
+        return self.table[:, 3].astype(np.intp)
+
+    @cached_property
+    def Vl(self) -> np.ndarray:
+        """``(E, 2)``: ``V - c``."""
+        return self.V - self.position
+
+    @cached_property
+    def bl(self) -> np.ndarray:
+        """``(E,)`` offsets relative to the robot: ``n_i . (V_i - c)``."""
+        return np.einsum("ij,ij->i", self.A, self.Vl)
 
     @cached_property
     def polar(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -72,36 +156,12 @@ class PackedZones:
         cached = problem.__dict__.get("_packed")
         if cached is not None:
             return cached
-        A, V, starts, index, table = [], [], [], [], []
-        n = 0
-        for k, z in enumerate(problem.zones):
-            if not z.has_interior:
-                continue
-            m = z.A.shape[0]
-            starts.append(n)
-            index.append(k)
-            table.append((n, m, np.nan if z.cohesion is None else z.cohesion))
-            A.append(z.A)
-            V.append(z.vertices)
-            n += m
-        if n:
-            A_ = np.concatenate(A)
-            V_ = np.concatenate(V)
-            st = np.asarray(starts)
-            nxt = np.arange(1, n + 1)
-            ends = np.append(st[1:], n)
-            nxt[ends - 1] = st                                  # W_i = V_{i+1} within a zone
-            W_ = V_[nxt]
-            Vl = V_ - problem.position
-            edges = np.ascontiguousarray(np.concatenate([A_, V_, W_], axis=1))
-            packed = cls(A_, np.concatenate([problem.zones[k].b for k in index]), V_, W_, st,
-                         np.asarray(index), np.einsum("ij,ij->i", A_, Vl), Vl, edges,
-                         np.asarray(table, dtype=float).reshape(-1, 3))
-        else:
-            e = np.zeros((0, 2))
-            packed = cls(e, np.zeros(0), e, e, np.zeros(0, int), np.zeros(0, int), np.zeros(0),
-                         e, np.zeros((0, 6)), np.zeros((0, 3)))
-        object.__setattr__(problem, "_packed", packed)  # frozen dataclass: cache by hand
+        rec = record(problem)
+        K, E = int(rec[9]), int(rec[10])
+        t0 = RECORD_HEAD + RECORD_ZONE * K
+        packed = cls(rec[t0:t0 + RECORD_EDGE * E].reshape(E, RECORD_EDGE),
+                     rec[RECORD_HEAD:t0].reshape(K, RECORD_ZONE), problem.position)
+        problem.__dict__["_packed"] = packed
         return packed
 
 
@@ -306,27 +366,53 @@ def solve(problem: DeviationProblem) -> DeviationResult:
 
     Runs the compiled kernel (:mod:`comet_opt.solvers.exact_numba`, extra ``[fast]``) when
     numba is installed, else :func:`solve_reference`; both give the same modes, zones and
-    certificate, angles within 1e-12.
+    certificate, angles within 1e-12. The first call in a process loads the kernel (numba's
+    on-disk cache; :func:`warm_up` does it ahead of time).
     """
     kernel = _kernel()
     if kernel is None:
         return solve_reference(problem)
-    return kernel(problem)
+    t0 = time.perf_counter()
+    rec = record(problem)
+    cuts = np.empty(3 * int(rec[10]))
+    mode, phi, zone, n, tx, ty, obj = kernel(rec, cuts)
+    if mode == 3:
+        return DeviationResult("infeasible", None, None, None, None,
+                               Certificate(problem, cuts[:n]), solve_time=time.perf_counter() - t0,
+                               status="infeasible")
+    return DeviationResult(_MODE_NAMES[mode], phi, np.array([tx, ty]), None if zone < 0 else zone,
+                           obj, Certificate(problem, cuts[:n] if mode else None),
+                           solve_time=time.perf_counter() - t0)
 
 
+_MODE_NAMES = ("free", "avoid", "fallback", "infeasible")
 _KERNEL: list = []
 
 
 def _kernel():
-    """The compiled solve, or None when numba is missing (imported once, on first use)."""
+    """The compiled one-problem kernel, or None when numba is missing (loaded on first use)."""
     if not _KERNEL:
         fn = None
         if importlib.util.find_spec("numba") is not None:
-            from . import exact_numba
+            try:
+                from . import exact_numba
 
-            fn = exact_numba.make_solver(PackedZones.of, Certificate, _result)
+                exact_numba.warm_up()
+                fn = exact_numba.solve_record
+            except Exception as exc:       # a broken numba install: the reference runs
+                warnings.warn(f"compiled exact solver unavailable, using numpy: {exc}",
+                              RuntimeWarning, stacklevel=3)
         _KERNEL.append(fn)
     return _KERNEL[0]
+
+
+def warm_up() -> float:
+    """Load (or compile once) the compiled kernels now, so that no solve pays for it; returns
+    the seconds taken (0.0 without numba, and when they are loaded already)."""
+    t0 = time.perf_counter()
+    loaded = bool(_KERNEL)
+    _kernel()
+    return 0.0 if loaded else time.perf_counter() - t0
 
 
 @dataclass

@@ -21,8 +21,10 @@ modes and zones, angles within 1e-12; ``benchmarks/bench_deviation.py --agreemen
 Zones whose bounding box misses the robot's disk (grown by ``tol``) can block nothing and are
 skipped. Everything is decided in coordinates relative to the robot.
 
-:func:`solve_flat` runs a batch in CSR layout (problems -> zones -> edges, no padding) in
-parallel over problems (``prange``; ``threads`` sets how many), releasing the GIL. The first
+:func:`solve_records` runs a batch of records (problems -> zones -> edges, no padding) in
+parallel over problems (``prange``; ``threads`` sets how many), releasing the GIL; the
+threading layer is a fork-safe one (tbb, else workqueue) unless ``NUMBA_THREADING_LAYER`` says
+otherwise, and parallel calls from several Python threads take turns. The first
 call in a process loads the machine code from numba's on-disk cache (compiling once when
 there is none); :func:`warm_up` does that ahead of the control path, and ``comet-opt`` calls
 it at start.
@@ -33,14 +35,15 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
 
 from comet_opt.core.problem import TOL_REL, TOL_ULP
 
-__all__ = ["cache_dir", "warm_up", "solve_packed", "solve_flat", "make_solver", "FREE",
-           "AVOID", "FALLBACK", "INFEASIBLE"]
+__all__ = ["cache_dir", "warm_up", "solve_record", "solve_records", "tolerance_of",
+           "max_threads", "FREE", "AVOID", "FALLBACK", "INFEASIBLE"]
 
 FREE, AVOID, FALLBACK, INFEASIBLE = 0, 1, 2, 3
 _TWO_PI = 2.0 * math.pi
@@ -89,6 +92,11 @@ _CACHE_DIR = cache_dir()
 import numba  # noqa: E402  (after the cache directory is settled)
 from numba import njit, prange  # noqa: E402
 
+if not os.environ.get("NUMBA_THREADING_LAYER"):
+    # GNU OpenMP aborts a forked child that runs a parallel kernel after its parent did (the
+    # benchmark runner and process pools fork): take a fork-safe layer (tbb, else workqueue).
+    numba.config.THREADING_LAYER = "forksafe"
+
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
 
@@ -99,19 +107,26 @@ def _wrap(x):
 
 
 @njit(**_JIT)
-def _blocks(path, edges, e0, e1, bl, boff, ux, uy, r, tol):
-    """Zone of edges ``e0:e1`` blocks direction ``u`` (exact.blocked_mask); ``bl[i - boff]``
-    is edge ``i``'s offset from the robot."""
+def _wrap_pi(x):
+    """Wrap to (-pi, pi] (SPEC §1)."""
+    w = (x + _PI) % _TWO_PI - _PI
+    return _PI if w == -_PI else w
+
+
+@njit(**_JIT)
+def _blocks(path, edges, e0, e1, bl, ux, uy, r, tol):
+    """The zone of edges ``e0:e1`` blocks direction ``u`` (exact.blocked_mask); ``bl[i]`` is
+    edge ``i``'s offset from the robot."""
     if not path:
         for i in range(e0, e1):
-            if r * (edges[i, 0] * ux + edges[i, 1] * uy) - bl[i - boff] >= -tol:
+            if r * (edges[i, 0] * ux + edges[i, 1] * uy) - bl[i] >= -tol:
                 return False
         return True
     lo = 0.0
     hi = r
     for i in range(e0, e1):
         den = edges[i, 0] * ux + edges[i, 1] * uy
-        num = bl[i - boff] - tol
+        num = bl[i] - tol
         if den > 0.0:
             q = num / den
             if q < hi:
@@ -128,31 +143,31 @@ def _blocks(path, edges, e0, e1, bl, boff, ux, uy, r, tol):
 
 
 @njit(**_JIT)
-def _inside(edges, e0, e1, bl, boff, ux, uy, r, tol):
+def _inside(edges, e0, e1, bl, ux, uy, r, tol):
     """``c + r u`` lies in the closed zone of edges ``e0:e1`` (exact.inside_mask)."""
     for i in range(e0, e1):
-        if r * (edges[i, 0] * ux + edges[i, 1] * uy) - bl[i - boff] > tol:
+        if r * (edges[i, 0] * ux + edges[i, 1] * uy) - bl[i] > tol:
             return False
     return True
 
 
 @njit(**_JIT)
-def _any_blocks(path, edges, table, k0, k1, e_base, near, skip, bl, ux, uy, r, tol):
-    """Some zone ``k0 <= k < k1`` other than ``skip`` blocks direction ``u``."""
-    for k in range(k0, k1):
-        if k == skip or not near[k - k0]:
+def _any_blocks(path, edges, table, near, skip, bl, ux, uy, r, tol):
+    """Some zone other than row ``skip`` blocks direction ``u``."""
+    for k in range(table.shape[0]):
+        if k == skip or not near[k]:
             continue
-        e0 = e_base + int(table[k, 0])
-        if _blocks(path, edges, e0, e0 + int(table[k, 1]), bl, e_base, ux, uy, r, tol):
+        e0 = int(table[k, 0])
+        if _blocks(path, edges, e0, e0 + int(table[k, 1]), bl, ux, uy, r, tol):
             return True
     return False
 
 
 @njit(**_JIT)
-def _search(path, edges, table, k0, k1, e_base, near, bl, phis, dist, order, ok, n_cand,
-            heading, r, tol, atol, m, has_goal):
+def _search(path, edges, table, near, bl, phis, dist, order, ok, n_cand, heading, r, tol,
+            atol, m, has_goal):
     """Index of the best candidate admissible for the stage (``m < 0``: avoid, else fallback
-    into zone ``m``), or -1; SPEC §6 ties as exact._pick. In ``avoid``, ``phi = 0`` (and its
+    into zone row ``m``), or -1; SPEC §6 ties as exact._pick. In ``avoid``, ``phi = 0`` (and its
     copy when there is no goal direction) is known to be blocked and not tested again."""
     best = math.inf
     for j in range(n_cand):
@@ -167,79 +182,68 @@ def _search(path, edges, table, k0, k1, e_base, near, bl, phis, dist, order, ok,
         ux = math.cos(a)
         uy = math.sin(a)
         if m >= 0:
-            e0 = e_base + int(table[m, 0])
-            if not near[m - k0] or not _inside(edges, e0, e0 + int(table[m, 1]), bl, e_base,
-                                               ux, uy, r, tol):
+            e0 = int(table[m, 0])
+            if not near[m] or not _inside(edges, e0, e0 + int(table[m, 1]), bl, ux, uy, r,
+                                          tol):
                 continue
-        if _any_blocks(path, edges, table, k0, k1, e_base, near, m, bl, ux, uy, r, tol):
+        if _any_blocks(path, edges, table, near, m, bl, ux, uy, r, tol):
             continue
         ok[t] = True
         if best == math.inf:
             best = dist[t]
     if best == math.inf:
         return -1
+    # ties: within atol of the nearest, the smaller |phi| (within atol), then phi > 0,
+    # then the nearest the goal, then the lowest index
     mag_min = math.inf
     for t in range(n_cand):
-        if ok[t] and dist[t] <= best + atol:
-            w = _wrap(phis[t])
-            if w == -_PI:
-                w = _PI
-            if abs(w) < mag_min:
-                mag_min = abs(w)
-    any_pos = False
-    for t in range(n_cand):
-        if ok[t] and dist[t] <= best + atol:
-            w = _wrap(phis[t])
-            if w == -_PI:
-                w = _PI
-            if abs(w) <= mag_min + atol:
-                if w > 0.0:
-                    any_pos = True
+        if ok[t]:
+            if dist[t] <= best + atol:
+                mag_min = min(mag_min, abs(_wrap_pi(phis[t])))
             else:
                 ok[t] = False
-        else:
-            ok[t] = False
+    any_pos = False
+    for t in range(n_cand):
+        if ok[t]:
+            w = _wrap_pi(phis[t])
+            if abs(w) <= mag_min + atol:
+                any_pos = any_pos or w > 0.0
+            else:
+                ok[t] = False
     pick = -1
     dbest = math.inf
     for t in range(n_cand):
-        if not ok[t]:
-            continue
-        if any_pos:
-            w = _wrap(phis[t])
-            if w == -_PI:
-                w = _PI
-            if not w > 0.0:
-                continue
-        if dist[t] < dbest:
+        if ok[t] and (not any_pos or _wrap_pi(phis[t]) > 0.0) and dist[t] < dbest:
             dbest = dist[t]
             pick = t
     return pick
 
 
 @njit(**_JIT)
-def _solve_core(cx, cy, vx, vy, gx, gy, h, path, cap, edges, table, k0, k1, e_base, n_edges,
-                cuts, bl, near, phis, dist, order, ok, tol_out):
-    """One problem: zones ``table[k0:k1]`` (first edge relative to ``e_base``) of the
-    ``n_edges`` edges from ``e_base`` on; ``bl`` is scratch indexed from ``e_base``.
+def _solve_core(head, table, edges, cuts, bl, near, phis, dist, order, ok):
+    """One problem: ``head`` the record's first fields, ``table`` its zone rows, ``edges`` its
+    edge rows (views of the record), the rest scratch.
 
-    Returns ``(mode, phi, zone, n_cuts)``: ``zone`` is the fallback zone's row offset from
-    ``k0`` (-1 otherwise); the first ``n_cuts`` entries of ``cuts`` are the raw cut deviations
-    (none in mode free). ``tol_out[0]`` receives the tolerance.
+    Returns ``(mode, phi, zone row or -1, n_cuts, tolerance)``; the first ``n_cuts`` entries
+    of ``cuts`` are the raw cut deviations (none in mode free).
     """
+    cx, cy, vx, vy, gx, gy, h, cap = head[0], head[1], head[2], head[3], head[4], head[5], \
+        head[6], head[7]
+    path = head[8] != 0.0
+    nk = table.shape[0]
+    ne = edges.shape[0]
     r = math.hypot(vx, vy) * h
     heading = math.atan2(vy, vx)
-    nk = k1 - k0
     # 1. the local tolerance, and which zones can meet the disk at all
     x = max(abs(cx), abs(cy)) + r
-    for k in range(k0, k1):
-        e0 = e_base + int(table[k, 0])
-        e1 = e0 + int(table[k, 1])
+    for k in range(nk):
+        e0 = int(table[k, 0])
         xlo = math.inf
         xhi = -math.inf
         ylo = math.inf
         yhi = -math.inf
         amax = 0.0
-        for i in range(e0, e1):
+        for i in range(e0, e0 + int(table[k, 1])):
             px = edges[i, 2]
             py = edges[i, 3]
             xlo = min(xlo, px)
@@ -250,224 +254,216 @@ def _solve_core(cx, cy, vx, vy, gx, gy, h, path, cap, edges, table, k0, k1, e_ba
         if xlo <= cx + r and xhi >= cx - r and ylo <= cy + r and yhi >= cy - r:
             x = max(x, amax)
         # a zone off the disk grown by r (> tol) blocks nothing and holds no target
-        near[k - k0] = xlo <= cx + 2.0 * r and xhi >= cx - 2.0 * r and \
+        near[k] = xlo <= cx + 2.0 * r and xhi >= cx - 2.0 * r and \
             ylo <= cy + 2.0 * r and yhi >= cy - 2.0 * r
     tol = TOL_REL * r + TOL_ULP * x
     if not tol < r:
         for k in range(nk):
             near[k] = True
-    tol_out[0] = tol
     atol = tol / r
     dx = gx - cx
     dy = gy - cy
     has_goal = math.hypot(dx, dy) > tol
-    phi_g = 0.0
-    if has_goal:
-        phi_g = _wrap(math.atan2(dy, dx) - heading)
-        if phi_g == -_PI:
-            phi_g = _PI
-    for k in range(k0, k1):
-        e0 = e_base + int(table[k, 0])
-        for i in range(e0, e0 + int(table[k, 1])):
-            bl[i - e_base] = edges[i, 0] * (edges[i, 2] - cx) + edges[i, 1] * (edges[i, 3] - cy)
+    phi_g = _wrap_pi(math.atan2(dy, dx) - heading) if has_goal else 0.0
+    for i in range(ne):
+        bl[i] = edges[i, 0] * (edges[i, 2] - cx) + edges[i, 1] * (edges[i, 3] - cy)
     # 2. free
-    ux0 = math.cos(heading)
-    uy0 = math.sin(heading)
-    if not _any_blocks(path, edges, table, k0, k1, e_base, near, -1, bl, ux0, uy0, r, tol):
-        return FREE, 0.0, -1, 0
-    # 3. cuts, in the reference's order
+    if not _any_blocks(path, edges, table, near, -1, bl, math.cos(heading), math.sin(heading),
+                       r, tol):
+        return FREE, 0.0, -1, 0, tol
+    # 3. cuts, in the reference's order: + crossings, - crossings, vertex directions
     n = 0
-    e_lo = e_base
-    e_hi = e_base + n_edges
     off = heading - _PI
     lim = 1.0 + tol / r
     for sgn in range(2):
-        for i in range(e_lo, e_hi):
-            s = bl[i - e_base] / r
-            if not abs(s) <= lim:
+        for k in range(nk):
+            if not near[k]:
                 continue
-            nx = edges[i, 0]
-            ny = edges[i, 1]
-            w = r * math.sqrt(max(1.0 - s * s, 0.0))
-            tc = -(-ny * (edges[i, 2] - cx) + nx * (edges[i, 3] - cy))
-            L = math.hypot(edges[i, 4] - edges[i, 2], edges[i, 5] - edges[i, 3])
-            tt = tc + w if sgn == 0 else tc - w
-            if tt >= -tol and tt <= L + tol:
-                ac = math.acos(min(max(s, -1.0), 1.0))
-                beta = math.atan2(ny, nx)
-                ang = beta + ac if sgn == 0 else beta - ac
-                cuts[n] = (ang - off) % _TWO_PI - _PI
-                n += 1
+            e0 = int(table[k, 0])
+            for i in range(e0, e0 + int(table[k, 1])):
+                s = bl[i] / r
+                if not abs(s) <= lim:
+                    continue
+                nx = edges[i, 0]
+                ny = edges[i, 1]
+                w = r * math.sqrt(max(1.0 - s * s, 0.0))
+                tc = ny * (edges[i, 2] - cx) - nx * (edges[i, 3] - cy)
+                L = math.hypot(edges[i, 4] - edges[i, 2], edges[i, 5] - edges[i, 3])
+                tt = tc + w if sgn == 0 else tc - w
+                if tt >= -tol and tt <= L + tol:
+                    ac = math.acos(min(max(s, -1.0), 1.0))
+                    ang = math.atan2(ny, nx) + (ac if sgn == 0 else -ac)
+                    cuts[n] = (ang - off) % _TWO_PI - _PI
+                    n += 1
     if path:
         r2 = (r + tol) * (r + tol)
-        for i in range(e_lo, e_hi):
-            rx = edges[i, 2] - cx
-            ry = edges[i, 3] - cy
-            d2 = rx * rx + ry * ry
-            if d2 <= r2 and d2 > tol * tol:
-                cuts[n] = (math.atan2(ry, rx) - off) % _TWO_PI - _PI
-                n += 1
-    # 4. candidates: 0, the goal direction, the cuts
+        for k in range(nk):
+            if not near[k]:
+                continue
+            e0 = int(table[k, 0])
+            for i in range(e0, e0 + int(table[k, 1])):
+                rx = edges[i, 2] - cx
+                ry = edges[i, 3] - cy
+                d2 = rx * rx + ry * ry
+                if d2 <= r2 and d2 > tol * tol:
+                    cuts[n] = (math.atan2(ry, rx) - off) % _TWO_PI - _PI
+                    n += 1
+    # 4. avoid: candidates 0, the goal direction, the cuts, nearest the goal first
     n_cand = n + 2
     phis[0] = 0.0
-    phis[1] = phi_g if has_goal else 0.0
+    phis[1] = phi_g
     for j in range(n):
         phis[j + 2] = cuts[j]
     for t in range(n_cand):
         dist[t] = abs(_wrap(phis[t] - phi_g)) if has_goal else 0.0
-    srt = np.argsort(dist[:n_cand], kind="mergesort")
-    for t in range(n_cand):
-        order[t] = srt[t]
-    best = _search(path, edges, table, k0, k1, e_base, near, bl, phis, dist, order, ok,
-                   n_cand, heading, r, tol, atol, -1, has_goal)
+    if has_goal:
+        srt = np.argsort(dist[:n_cand])
+        for t in range(n_cand):
+            order[t] = srt[t]
+    else:
+        for t in range(n_cand):
+            order[t] = t
+    best = _search(path, edges, table, near, bl, phis, dist, order, ok, n_cand, heading, r,
+                   tol, atol, -1, has_goal)
     if best >= 0:
-        return AVOID, phis[best], -1, n
-    # 5. fallback candidates: group zones under the cap, ascending cohesion, ties lower index
+        return AVOID, phis[best], -1, n, tol
+    # 5. fallback: group zones under the cap, ascending cohesion, ties lower index
     nc = 0
     cand = np.empty(nk, dtype=np.int64)
-    for k in range(k0, k1):
+    key = np.empty(nk)
+    for k in range(nk):
         coh = table[k, 2]
         if not math.isnan(coh) and coh <= cap:
             cand[nc] = k
+            key[nc] = coh
             nc += 1
     if nc:
-        key = np.empty(nc)
-        for j in range(nc):
-            key[j] = table[cand[j], 2]
-        srt_c = np.argsort(key, kind="mergesort")
+        srt_c = np.argsort(key[:nc], kind="mergesort")
         for j in range(nc):
             m = cand[srt_c[j]]
-            best = _search(path, edges, table, k0, k1, e_base, near, bl, phis, dist, order,
-                           ok, n_cand, heading, r, tol, atol, m, has_goal)
+            best = _search(path, edges, table, near, bl, phis, dist, order, ok, n_cand,
+                           heading, r, tol, atol, m, has_goal)
             if best >= 0:
-                return FALLBACK, phis[best], m - k0, n
-    return INFEASIBLE, math.nan, -1, n
+                return FALLBACK, phis[best], m, n, tol
+    return INFEASIBLE, math.nan, -1, n, tol
 
 
 @njit(**_JIT)
-def _solve_one(prob, edges, table, cuts, tol_out):
-    """One packed problem: ``prob = [cx, cy, vx, vy, gx, gy, h, cap, path]``."""
+def _views(rec):
+    """``(head, table, edges)`` views of a record (exact.RECORD_HEAD)."""
+    K = int(rec[9])
+    E = int(rec[10])
+    t0 = 11 + 4 * K
+    return rec[:11], rec[11:t0].reshape((K, 4)), rec[t0:t0 + 6 * E].reshape((E, 6))
+
+
+@njit(**_JIT)
+def _target(head, phi):
+    """``(x, y, |p - g|)`` of ``p(phi)``."""
+    r = math.hypot(head[2], head[3]) * head[6]
+    a = math.atan2(head[3], head[2]) + phi
+    tx = head[0] + r * math.cos(a)
+    ty = head[1] + r * math.sin(a)
+    return tx, ty, math.hypot(tx - head[4], ty - head[5])
+
+
+@njit(**_JIT)
+def _solve_record(rec, cuts):
+    head, table, edges = _views(rec)
     ne = edges.shape[0]
-    nk = table.shape[0]
+    nt = 3 * ne + 2
     bl = np.empty(ne)
-    near = np.empty(nk, dtype=np.bool_)
-    nt = cuts.shape[0] + 2
+    near = np.empty(table.shape[0], dtype=np.bool_)
     phis = np.empty(nt)
     dist = np.empty(nt)
     order = np.empty(nt, dtype=np.int64)
     ok = np.empty(nt, dtype=np.bool_)
-    return _solve_core(prob[0], prob[1], prob[2], prob[3], prob[4], prob[5], prob[6],
-                       prob[8] != 0.0, prob[7], edges, table, 0, nk, 0, ne, cuts, bl, near,
-                       phis, dist, order, ok, tol_out)
+    mode, phi, row, n, tol = _solve_core(head, table, edges, cuts, bl, near, phis, dist, order,
+                                         ok)
+    zone = -1
+    if mode == INFEASIBLE:
+        return mode, math.nan, zone, n, math.nan, math.nan, math.nan, tol
+    if phi <= -_PI:
+        phi = _PI
+    if row >= 0:
+        zone = int(table[row, 3])
+    tx, ty, obj = _target(head, phi)
+    return mode, phi, zone, n, tx, ty, obj, tol
+
+
+def solve_record(rec: np.ndarray, cuts: np.ndarray):
+    """One problem's record (:func:`comet_opt.solvers.exact.record`): ``(mode code, phi, zone
+    index or -1, n_cuts, target x, target y, objective)``; ``cuts[:n_cuts]`` receives the raw
+    cut deviations (``cuts`` needs ``3 E`` entries)."""
+    mode, phi, zone, n, tx, ty, obj, _ = _solve_record(rec, cuts)
+    return mode, phi, zone, n, tx, ty, obj
+
+
+def tolerance_of(rec: np.ndarray) -> float:
+    """The tolerance the kernel decides one record with (tests compare it with
+    :attr:`~comet_opt.core.problem.DeviationProblem.tolerance`)."""
+    return float(_solve_record(rec, np.empty(3 * int(rec[10])))[7])
 
 
 @njit(parallel=True, **_JIT)
-def _solve_flat(probs, zone_ptr, table, edges, edge_ptr, mode, phi, zone, objective):
-    """Every problem of a CSR batch, in parallel; zones' first edges are relative to their
-    problem's ``edge_ptr``."""
-    B = probs.shape[0]
-    for b in prange(B):
-        k0 = zone_ptr[b]
-        k1 = zone_ptr[b + 1]
-        e0 = edge_ptr[b]
-        ne = edge_ptr[b + 1] - e0
-        bl = np.empty(ne)
-        near = np.empty(k1 - k0, dtype=np.bool_)
-        nt = 3 * ne + 2
-        cuts = np.empty(3 * ne)
-        phis = np.empty(nt)
-        dist = np.empty(nt)
-        order = np.empty(nt, dtype=np.int64)
-        ok = np.empty(nt, dtype=np.bool_)
-        tol_out = np.empty(1)
-        p = probs[b]
-        md, ph, zn, _ = _solve_core(p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[8] != 0.0,
-                                    p[7], edges, table, k0, k1, e0, ne, cuts, bl, near,
-                                    phis, dist, order, ok, tol_out)
-        if md == FREE:
-            ph = 0.0
-        elif md != INFEASIBLE and ph <= -math.pi:
-            ph = math.pi
+def _solve_records(buf, offsets, mode, phi, zone, objective):
+    """Every record ``buf[offsets[b]:offsets[b + 1]]``, in parallel over ``b``."""
+    for b in prange(offsets.shape[0] - 1):
+        rec = buf[offsets[b]:offsets[b + 1]]
+        md, ph, zn, _, _, _, obj, _ = _solve_record(rec, np.empty(3 * int(rec[10])))
         mode[b] = md
         phi[b] = ph
         zone[b] = zn
-        if md == INFEASIBLE:
-            objective[b] = math.nan
-        else:
-            r = math.hypot(p[2], p[3]) * p[6]
-            a = math.atan2(p[3], p[2]) + ph
-            tx = p[0] + r * math.cos(a)
-            ty = p[1] + r * math.sin(a)
-            objective[b] = math.hypot(tx - p[4], ty - p[5])
+        objective[b] = obj
 
 
-def solve_packed(prob: np.ndarray, edges: np.ndarray, table: np.ndarray
-                 ) -> tuple[int, float, int, np.ndarray, float]:
-    """One problem: ``(mode code, phi, zone row or -1, raw cuts, tolerance)``.
-
-    ``prob = [cx, cy, vx, vy, gx, gy, h, cap, path (1.0 or 0.0)]``; ``edges (E, 6)`` rows
-    ``[n_x, n_y, V_x, V_y, W_x, W_y]``; ``table (K, 3)`` rows ``[first edge, edges,
-    cohesion or nan]`` (:class:`comet_opt.solvers.exact.PackedZones`).
-    """
-    cuts = np.empty(3 * edges.shape[0])
-    tol = np.empty(1)
-    mode, phi, zone, n = _solve_one(prob, edges, table, cuts, tol)
-    return int(mode), float(phi), int(zone), cuts[:n], float(tol[0])
+@njit(**_JIT)
+def _solve_records_serial(buf, offsets, mode, phi, zone, objective):
+    """:func:`_solve_records` on the calling thread (one thread, or a small batch)."""
+    for b in range(offsets.shape[0] - 1):
+        rec = buf[offsets[b]:offsets[b + 1]]
+        md, ph, zn, _, _, _, obj, _ = _solve_record(rec, np.empty(3 * int(rec[10])))
+        mode[b] = md
+        phi[b] = ph
+        zone[b] = zn
+        objective[b] = obj
 
 
-def solve_flat(probs: np.ndarray, zone_ptr: np.ndarray, table: np.ndarray, edges: np.ndarray,
-               edge_ptr: np.ndarray, threads: int | None = None
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A CSR batch (:class:`comet_opt.solvers.batched.FlatBatch`): ``(mode, phi, zone,
-    objective)`` arrays; ``zone`` is the row offset within the problem's zones (-1 unless
-    fallback). ``threads`` (default: numba's, one per core) sets the parallelism."""
-    B = probs.shape[0]
+#: Batches smaller than this run on the calling thread (no thread pool start-up).
+PARALLEL_MIN = 256
+_PARALLEL_LOCK = threading.Lock()
+
+
+def solve_records(buf: np.ndarray, offsets: np.ndarray, threads: int | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Records concatenated in ``buf``, record ``b`` at ``offsets[b]:offsets[b + 1]``:
+    ``(mode, phi, zone, objective)`` arrays (``zone``: problem zone index, -1 unless fallback;
+    ``phi`` and ``objective`` nan when infeasible). ``threads`` (default: numba's, one per
+    core) sets the parallelism; the GIL is released while the kernel runs."""
+    B = offsets.shape[0] - 1
     mode = np.empty(B, dtype=np.int64)
     phi = np.empty(B)
     zone = np.empty(B, dtype=np.int64)
     obj = np.empty(B)
-    if B == 0:
+    if B <= 0:
         return mode, phi, zone, obj
-    prev = numba.get_num_threads()
-    if threads is not None:
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-    try:
-        _solve_flat(probs, zone_ptr, table, edges, edge_ptr, mode, phi, zone, obj)
-    finally:
-        if threads is not None:
+    n = max_threads() if threads is None else max(1, min(int(threads), max_threads()))
+    if n == 1 or B < PARALLEL_MIN:
+        _solve_records_serial(buf, offsets, mode, phi, zone, obj)
+        return mode, phi, zone, obj
+    with _PARALLEL_LOCK:                       # the fork-safe layer is not thread-safe
+        prev = numba.get_num_threads()
+        numba.set_num_threads(n)
+        try:
+            _solve_records(buf, offsets, mode, phi, zone, obj)
+        finally:
             numba.set_num_threads(prev)
     return mode, phi, zone, obj
 
 
-def make_solver(packed_of, certificate, result):
-    """``solve(problem) -> DeviationResult`` with the kernel, built from
-    :mod:`comet_opt.solvers.exact`'s packing, certificate and result helpers (passed in, so
-    this module does not import that one)."""
-    import time
-
-    def solve(problem):
-        t0 = time.perf_counter()
-        pz = packed_of(problem)
-        prob = problem.__dict__.get("_kernel_prob")
-        if prob is None:
-            prob = np.array([problem.position[0], problem.position[1], problem.velocity[0],
-                             problem.velocity[1], problem.goal[0], problem.goal[1],
-                             problem.horizon, problem.fallback_max_cohesion,
-                             1.0 if problem.constraint == "path" else 0.0])
-            problem.__dict__["_kernel_prob"] = prob
-        cuts = np.empty(3 * pz.edges.shape[0])
-        tol = np.empty(1)
-        mode, phi, zone, n = _solve_one(prob, pz.edges, pz.table, cuts, tol)
-        if mode == FREE:
-            return result(problem, "free", 0.0, None, certificate(problem), t0)
-        cert = certificate(problem, cuts[:n])
-        if mode == AVOID:
-            return result(problem, "avoid", phi, None, cert, t0)
-        if mode == FALLBACK:
-            return result(problem, "fallback", phi, int(pz.index[zone]), cert, t0)
-        return result(problem, "infeasible", None, None, cert, t0)
-
-    return solve
+def max_threads() -> int:
+    """How many threads :func:`solve_records` may use (numba's ``NUMBA_NUM_THREADS``)."""
+    return int(numba.config.NUMBA_NUM_THREADS)
 
 
 def warm_up() -> float:
@@ -475,15 +471,17 @@ def warm_up() -> float:
     import time
 
     t0 = time.perf_counter()
-    sq = np.array([[1.0, 0.0, 1.0, -1.0, 1.0, 1.0], [0.0, 1.0, 1.0, 1.0, -1.0, 1.0],
-                   [-1.0, 0.0, -1.0, 1.0, -1.0, -1.0], [0.0, -1.0, -1.0, -1.0, 1.0, -1.0]])
-    edges = sq.copy()
-    edges[:, 2:] = sq[:, 2:] * 2.0 + np.array([2.5, 0.0, 2.5, 0.0])
-    table = np.array([[0.0, 4.0, 1.0]])
-    prob = np.array([0.0, 0.0, 1.0, 0.0, 8.0, 0.5, 2.0, math.inf, 0.0])
-    solve_packed(prob, edges, table)
-    probs = np.array([prob, prob])
-    probs[1, 8] = 1.0
-    solve_flat(probs, np.array([0, 1, 2]), np.array([[0.0, 4.0, 1.0], [0.0, 4.0, 1.0]]),
-               np.concatenate([edges, edges]), np.array([0, 4, 8]))
+    edges = np.array([[1.0, 0.0, 4.5, -2.0, 4.5, 2.0], [0.0, 1.0, 4.5, 2.0, 0.5, 2.0],
+                      [-1.0, 0.0, 0.5, 2.0, 0.5, -2.0], [0.0, -1.0, 0.5, -2.0, 4.5, -2.0]])
+    head = [0.0, 0.0, 1.0, 0.0, 8.0, 0.5, 2.0, math.inf, 0.0, 1.0, 4.0]
+    rec = np.concatenate([head, [0.0, 4.0, 1.0, 0.0], edges.ravel()])
+    solve_record(rec, np.empty(12))
+    path = rec.copy()
+    path[8] = 1.0
+    buf = np.concatenate([rec, path])
+    offsets = np.array([0, rec.size, 2 * rec.size])
+    out = (np.empty(2, np.int64), np.empty(2), np.empty(2, np.int64), np.empty(2))
+    _solve_records_serial(buf, offsets, *out)
+    # load the parallel kernel without starting its threads (fork safety of the parent)
+    _solve_records.compile(tuple(numba.typeof(a) for a in (buf, offsets, *out)))
     return time.perf_counter() - t0

@@ -18,10 +18,9 @@ NO_NUMBA = "numba not installed (extra [fast]): the compiled exact solver is unt
 
 def compiled_solve(problem):
     """The compiled kernel's solve (numba must be installed)."""
-    fn = exact._kernel()
-    if fn is None:
+    if exact._kernel() is None:
         pytest.skip(NO_NUMBA)
-    return fn(problem)
+    return exact.solve(problem)
 
 
 EXACT_SOLVERS = [

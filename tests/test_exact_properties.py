@@ -13,8 +13,15 @@ from scenes import random_problem
 
 import comet_opt.solvers.batched as batched
 from comet_opt.solvers import DeviationProblem, DeviationResult, Zone
-from comet_opt.solvers.batched import MODE_NAMES, pack_batch, solve_batch
-from comet_opt.solvers.exact import solve, verify
+from comet_opt.solvers.batched import (
+    MODE_NAMES,
+    FlatBatch,
+    pack_batch,
+    pack_buckets,
+    pack_flat,
+    solve_batch,
+)
+from comet_opt.solvers.exact import solve, solve_reference, verify
 
 SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -101,18 +108,50 @@ def test_result_does_not_depend_on_zone_order(seed):
 
 def test_batched_solver_matches_exact():
     rng = np.random.default_rng(7)
-    for constraint in ("endpoint", "path"):
-        probs = [random_problem(rng, constraint=constraint) for _ in range(400)]
-        out = solve_batch(pack_batch(probs))
+    probs = [random_problem(rng) for _ in range(800)]        # both modes in one batch
+    for threads in (1, 2):
+        out = solve_batch(pack_batch(probs), threads=threads)
         for i, p in enumerate(probs):
-            r = solve(p)
+            r = solve_reference(p)
             assert MODE_NAMES[out.mode[i]] == r.mode
             if r.phi is None:
-                assert np.isnan(out.phi[i])
+                assert np.isnan(out.phi[i]) and out.zone[i] == -1
             else:
-                assert out.phi[i] == r.phi or abs(out.phi[i] - r.phi) <= 1e-9
-                assert (out.zone[i] if r.mode == "fallback" else None) == r.zone or \
-                    out.zone[i] == r.zone
+                assert abs(out.phi[i] - r.phi) <= 1e-12
+                assert abs(out.objective[i] - r.objective) <= 1e-12
+                assert out.zone[i] == (-1 if r.zone is None else r.zone)
+
+
+def test_flat_batch_from_arrays_is_the_packed_batch():
+    """Problems given as arrays pack to the very records of the same problems as objects."""
+    rng = np.random.default_rng(3)
+    probs = [random_problem(rng) for _ in range(60)]
+    probs = [p for p in probs if all(z.has_interior for z in p.zones)]
+    zones = [z for p in probs for z in p.zones]
+    flat = FlatBatch.from_arrays(
+        [p.position for p in probs], [p.velocity for p in probs], [p.goal for p in probs],
+        [p.horizon for p in probs], [len(p.zones) for p in probs], [len(z.A) for z in zones],
+        np.concatenate([z.A for z in zones]), np.concatenate([z.vertices for z in zones]),
+        np.concatenate([np.roll(z.vertices, -1, axis=0) for z in zones]),
+        [np.nan if z.cohesion is None else z.cohesion for z in zones],
+        [p.constraint == "path" for p in probs], [p.fallback_max_cohesion for p in probs])
+    ref = pack_flat(probs)
+    np.testing.assert_array_equal(flat.offsets, ref.offsets)
+    np.testing.assert_array_equal(flat.buf, ref.buf)
+
+
+def test_buckets_pad_each_size_class_to_its_own_largest():
+    rng = np.random.default_rng(4)
+    probs = [random_problem(rng, n_zones=n) for n in (1, 1, 2, 7, 7, 0, 3)]
+    buckets = pack_buckets(probs)
+    seen = np.sort(np.concatenate([idx for idx, _ in buckets]))
+    np.testing.assert_array_equal(seen, np.arange(len(probs)))
+    for idx, batch in buckets:
+        zones = [sum(z.has_interior for z in probs[i].zones) for i in idx]
+        assert batch.valid.shape[1] == max(1, max(zones))
+        out = solve_batch(batch)
+        for j, i in enumerate(idx):
+            assert MODE_NAMES[out.mode[j]] == solve_reference(probs[i]).mode
 
 
 def test_batched_doctest():

@@ -383,6 +383,9 @@ def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
     import dataclasses
     import multiprocessing
 
+    from comet_opt.solvers.exact import warm_up
+
+    warm_up()              # children inherit the loaded compiled solver (no load per child)
     ctx = multiprocessing.get_context("fork")
     by_name = {c["name"]: c for c in chunk.cases}
     skip = set(chunk.skip)
