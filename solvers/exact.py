@@ -28,11 +28,11 @@ from functools import cached_property
 import numpy as np
 import shapely
 
-from comet_opt.core.problem import DeviationProblem, DeviationResult, Zone, wrap_angle
+from comet_opt.core.problem import DeviationProblem, DeviationResult, wrap_angle
 
 __all__ = ["solve", "solve_reference", "warm_up", "Certificate", "Verification", "verify",
            "blocked_mask", "inside_mask", "cut_angles", "merge_cuts", "PackedZones", "record",
-           "zone_edges", "RECORD_HEAD", "RECORD_ZONE", "RECORD_EDGE"]
+           "RECORD_HEAD", "RECORD_ZONE", "RECORD_EDGE"]
 
 _TWO_PI = 2.0 * math.pi
 _PHI0 = np.zeros(1)
@@ -48,42 +48,42 @@ RECORD_ZONE = 4
 RECORD_EDGE = 6
 
 
-def zone_edges(zone: Zone) -> np.ndarray:
-    """``(n, 6)`` edge rows of a zone with interior (cached on the zone)."""
-    e = zone.__dict__.get("_edges")
-    if e is None:
-        V = zone.vertices
-        e = np.empty((V.shape[0], RECORD_EDGE))
-        e[:, 0:2] = zone.A
-        e[:, 2:4] = V
-        e[:, 4:6] = np.roll(V, -1, axis=0)
-        e.setflags(write=False)
-        zone.__dict__["_edges"] = e               # frozen dataclass: cache by hand
-    return e
-
-
 def record(problem: DeviationProblem) -> np.ndarray:
     """The problem as one float64 array (:data:`RECORD_HEAD`; cached on the problem)."""
     rec = problem.__dict__.get("_record")
     if rec is not None:
         return rec
-    rows: list[tuple[float, float, float, float]] = []
-    blocks = []
-    n = 0
-    for k, z in enumerate(problem.zones):
-        if z.A.shape[0] < 3:
-            continue
-        e = zone_edges(z)
-        rows.append((n, e.shape[0], math.nan if z.cohesion is None else z.cohesion, k))
-        blocks.append(e.reshape(-1))
-        n += e.shape[0]
+    ks = [k for k, z in enumerate(problem.zones) if z.A.shape[0] >= 3]
+    K = len(ks)
     c, v, g = problem.position, problem.velocity, problem.goal
-    head = np.array([c[0], c[1], v[0], v[1], g[0], g[1], problem.horizon,
-                     problem.fallback_max_cohesion, 1.0 if problem.constraint == "path" else 0.0,
-                     len(rows), n])
-    rec = np.concatenate([head, np.asarray(rows, dtype=float).reshape(-1), *blocks])
+    head = (c[0], c[1], v[0], v[1], g[0], g[1], problem.horizon, problem.fallback_max_cohesion,
+            1.0 if problem.constraint == "path" else 0.0)
+    if not K:
+        rec = np.array([*head, 0.0, 0.0])
+    else:
+        zs = [problem.zones[k] for k in ks]
+        counts = np.fromiter((z.A.shape[0] for z in zs), np.intp, K)
+        E = int(counts.sum())
+        t0 = RECORD_HEAD + RECORD_ZONE * K
+        rec = np.empty(t0 + RECORD_EDGE * E)
+        rec[:RECORD_HEAD - 2] = head
+        rec[RECORD_HEAD - 2] = K
+        rec[RECORD_HEAD - 1] = E
+        rows = rec[RECORD_HEAD:t0].reshape(K, RECORD_ZONE)
+        first = np.zeros(K, np.intp)
+        np.cumsum(counts[:-1], out=first[1:])
+        rows[:, 0] = first
+        rows[:, 1] = counts
+        rows[:, 2] = [math.nan if z.cohesion is None else z.cohesion for z in zs]
+        rows[:, 3] = ks
+        edges = rec[t0:].reshape(E, RECORD_EDGE)
+        edges[:, 0:2] = np.concatenate([z.A for z in zs]) if K > 1 else zs[0].A
+        edges[:, 2:4] = np.concatenate([z.vertices for z in zs]) if K > 1 else zs[0].vertices
+        nxt = np.arange(1, E + 1)
+        nxt[first + counts - 1] = first                      # W_i = V_{i+1} within a zone
+        edges[:, 4:6] = edges[nxt, 2:4]
     rec.setflags(write=False)
-    problem.__dict__["_record"] = rec
+    problem.__dict__["_record"] = rec                       # frozen dataclass: cache by hand
     return rec
 
 
@@ -373,15 +373,20 @@ def solve(problem: DeviationProblem) -> DeviationResult:
     if kernel is None:
         return solve_reference(problem)
     t0 = time.perf_counter()
-    rec = record(problem)
-    cuts = np.empty(3 * int(rec[10]))
+    d = problem.__dict__
+    rec = d.get("_record")
+    if rec is None:
+        rec = record(problem)
+    cuts = d.get("_cuts")                     # rewritten with the same values on a re-solve
+    if cuts is None:
+        cuts = d["_cuts"] = np.empty(3 * int(rec[10]))
     mode, phi, zone, n, tx, ty, obj = kernel(rec, cuts)
     if mode == 3:
         return DeviationResult("infeasible", None, None, None, None,
-                               Certificate(problem, cuts[:n]), solve_time=time.perf_counter() - t0,
+                               Certificate(problem, cuts, n), solve_time=time.perf_counter() - t0,
                                status="infeasible")
     return DeviationResult(_MODE_NAMES[mode], phi, np.array([tx, ty]), None if zone < 0 else zone,
-                           obj, Certificate(problem, cuts[:n] if mode else None),
+                           obj, Certificate(problem, cuts if mode else None, n),
                            solve_time=time.perf_counter() - t0)
 
 
@@ -398,7 +403,9 @@ def _kernel():
                 from . import exact_numba
 
                 exact_numba.warm_up()
-                fn = exact_numba.solve_record
+                rec = np.zeros(RECORD_HEAD)
+                rec.setflags(write=False)
+                fn = exact_numba.record_solver(rec, np.empty(0))
             except Exception as exc:       # a broken numba install: the reference runs
                 warnings.warn(f"compiled exact solver unavailable, using numpy: {exc}",
                               RuntimeWarning, stacklevel=3)
@@ -426,12 +433,15 @@ class Certificate:
 
     problem: DeviationProblem = field(repr=False)
     raw_cuts: np.ndarray | None = field(default=None, repr=False)
+    n_cuts: int | None = field(default=None, repr=False)   # raw_cuts[:n_cuts] when given
 
     @cached_property
     def cuts(self) -> np.ndarray:
         """Sorted cut deviations in (-pi, pi], merged within the problem's angular tolerance
         (:func:`merge_cuts`; computed on first access)."""
         raw = cut_angles(self.problem) if self.raw_cuts is None else self.raw_cuts
+        if self.n_cuts is not None and self.raw_cuts is not None:
+            raw = raw[:self.n_cuts]
         if raw.size == 0:
             return raw
         return merge_cuts(raw, self.problem.angle_tolerance)

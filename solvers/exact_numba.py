@@ -42,7 +42,8 @@ import numpy as np
 
 from comet_opt.core.problem import TOL_REL, TOL_ULP
 
-__all__ = ["cache_dir", "warm_up", "solve_record", "solve_records", "tolerance_of",
+__all__ = ["cache_dir", "warm_up", "solve_record", "record_solver", "solve_records",
+           "tolerance_of",
            "max_threads", "FREE", "AVOID", "FALLBACK", "INFEASIBLE"]
 
 FREE, AVOID, FALLBACK, INFEASIBLE = 0, 1, 2, 3
@@ -152,49 +153,69 @@ def _inside(edges, e0, e1, bl, ux, uy, r, tol):
 
 
 @njit(**_JIT)
-def _any_blocks(path, edges, table, near, skip, bl, ux, uy, r, tol):
-    """Some zone other than row ``skip`` blocks direction ``u``."""
-    for k in range(table.shape[0]):
-        if k == skip or not near[k]:
-            continue
-        e0 = int(table[k, 0])
-        if _blocks(path, edges, e0, e0 + int(table[k, 1]), bl, ux, uy, r, tol):
-            return True
-    return False
+def _zone_blocks(path, edges, table, k, bl, ux, uy, r, tol):
+    e0 = int(table[k, 0])
+    return _blocks(path, edges, e0, e0 + int(table[k, 1]), bl, ux, uy, r, tol)
 
 
 @njit(**_JIT)
-def _search(path, edges, table, near, bl, phis, dist, order, ok, n_cand, heading, r, tol,
-            atol, m, has_goal):
-    """Index of the best candidate admissible for the stage (``m < 0``: avoid, else fallback
-    into zone row ``m``), or -1; SPEC §6 ties as exact._pick. In ``avoid``, ``phi = 0`` (and its
-    copy when there is no goal direction) is known to be blocked and not tested again."""
-    best = math.inf
-    for j in range(n_cand):
-        ok[j] = False
-    for q in range(n_cand):
-        t = order[q]
-        if dist[t] > best + atol:
-            break
-        if m < 0 and (t == 0 or (t == 1 and not has_goal)):
+def _first_blocker(path, edges, table, near, skip, hint, bl, ux, uy, r, tol):
+    """A zone row other than ``skip`` that blocks direction ``u`` (-1: none), trying row
+    ``hint`` (the last blocker found) first."""
+    if hint >= 0 and hint != skip and near[hint] and \
+            _zone_blocks(path, edges, table, hint, bl, ux, uy, r, tol):
+        return hint
+    for k in range(table.shape[0]):
+        if k == skip or k == hint or not near[k]:
             continue
+        if _zone_blocks(path, edges, table, k, bl, ux, uy, r, tol):
+            return k
+    return -1
+
+
+# -- candidates in order of distance to the goal: a lazily popped binary heap ---------------
+@njit(**_JIT)
+def _sift(heap, i, n, dist):
+    while True:
+        c = 2 * i + 1
+        if c >= n:
+            return
+        if c + 1 < n and dist[heap[c + 1]] < dist[heap[c]]:
+            c += 1
+        if dist[heap[c]] < dist[heap[i]]:
+            heap[i], heap[c] = heap[c], heap[i]
+            i = c
+        else:
+            return
+
+
+@njit(**_JIT)
+def _nth(q, order, heap, st, dist):
+    """The ``q``-th nearest candidate (popping the heap as far as needed), or -1."""
+    while st[0] <= q:
+        if st[1] == 0:
+            return -1
+        order[st[0]] = heap[0]
+        st[0] += 1
+        st[1] -= 1
+        heap[0] = heap[st[1]]
+        _sift(heap, 0, st[1], dist)
+    return order[q]
+
+
+@njit(**_JIT)
+def _direction(t, heading, phis, ux, uy):
+    if math.isnan(ux[t]):
         a = heading + phis[t]
-        ux = math.cos(a)
-        uy = math.sin(a)
-        if m >= 0:
-            e0 = int(table[m, 0])
-            if not near[m] or not _inside(edges, e0, e0 + int(table[m, 1]), bl, ux, uy, r,
-                                          tol):
-                continue
-        if _any_blocks(path, edges, table, near, m, bl, ux, uy, r, tol):
-            continue
-        ok[t] = True
-        if best == math.inf:
-            best = dist[t]
-    if best == math.inf:
-        return -1
-    # ties: within atol of the nearest, the smaller |phi| (within atol), then phi > 0,
-    # then the nearest the goal, then the lowest index
+        ux[t] = math.cos(a)
+        uy[t] = math.sin(a)
+
+
+@njit(**_JIT)
+def _ties(ok, phis, dist, n_cand, best, atol):
+    """SPEC §6 ties among the admissible candidates within ``atol`` of the nearest (as
+    exact._pick): the smaller ``|phi|`` (within ``atol``), then ``phi > 0``, then the nearest
+    the goal, then the lowest index."""
     mag_min = math.inf
     for t in range(n_cand):
         if ok[t]:
@@ -220,21 +241,105 @@ def _search(path, edges, table, near, bl, phis, dist, order, ok, n_cand, heading
 
 
 @njit(**_JIT)
-def _solve_core(head, table, edges, cuts, bl, near, phis, dist, order, ok):
-    """One problem: ``head`` the record's first fields, ``table`` its zone rows, ``edges`` its
-    edge rows (views of the record), the rest scratch.
+def _avoid(path, edges, table, near, bl, phis, dist, order, heap, st, ok, ux, uy, first,
+           n_cand, heading, r, tol, atol, has_goal):
+    """The best candidate no zone blocks, or -1. ``first[t]`` records a blocker of each
+    candidate tested (-1: none); ``phi = 0`` (and its copy without a goal direction) is known
+    to be blocked."""
+    best = math.inf
+    hints = np.full(2, -1, dtype=np.int64)      # last blocker on either side of the goal
+    phi_g = phis[1]
+    q = 0
+    while True:
+        t = _nth(q, order, heap, st, dist)
+        q += 1
+        if t < 0 or dist[t] > best + atol:
+            break
+        if t == 0 or (t == 1 and not has_goal):
+            continue
+        _direction(t, heading, phis, ux, uy)
+        side = 1 if _wrap(phis[t] - phi_g) > 0.0 else 0
+        k = _first_blocker(path, edges, table, near, -1, hints[side], bl, ux[t], uy[t], r,
+                           tol)
+        first[t] = k
+        if k >= 0:
+            hints[side] = k
+            continue
+        ok[t] = True
+        if best == math.inf:
+            best = dist[t]
+    if best == math.inf:
+        return -1
+    return _ties(ok, phis, dist, n_cand, best, atol)
 
-    Returns ``(mode, phi, zone row or -1, n_cuts, tolerance)``; the first ``n_cuts`` entries
-    of ``cuts`` are the raw cut deviations (none in mode free).
+
+@njit(**_JIT)
+def _fallback(path, edges, table, near, bl, phis, dist, order, ok, ux, uy, first,
+              n_cand, heading, r, tol, atol, m):
+    """The best candidate inside zone row ``m`` and blocked by no other zone, or -1.
+    ``first[t]`` is a blocker the avoid stage found (-2: not tested): one other than ``m``
+    settles it; else the other zones are tested (only for candidates inside ``m``)."""
+    for t in range(n_cand):
+        ok[t] = False
+    if not near[m]:
+        return -1
+    e0 = int(table[m, 0])
+    e1 = e0 + int(table[m, 1])
+    best = math.inf
+    hint = -1
+    for q in range(n_cand):
+        t = order[q]
+        if dist[t] > best + atol:
+            break
+        if first[t] >= 0 and first[t] != m:
+            continue
+        _direction(t, heading, phis, ux, uy)
+        if not _inside(edges, e0, e1, bl, ux[t], uy[t], r, tol):
+            continue
+        k = _first_blocker(path, edges, table, near, m, hint, bl, ux[t], uy[t], r, tol)
+        if k >= 0:
+            hint = k
+            continue
+        ok[t] = True
+        if best == math.inf:
+            best = dist[t]
+    if best == math.inf:
+        return -1
+    return _ties(ok, phis, dist, n_cand, best, atol)
+
+
+@njit(**_JIT)
+def _solve_core(head, table, edges, fw, iw):
+    """One problem: ``head`` the record's first fields, ``table`` its zone rows, ``edges`` its
+    edge rows (views of the record); ``fw`` (float) and ``iw`` (int) are scratch of at least
+    :func:`_work_size` entries.
+
+    Returns ``(mode, phi, zone row or -1, n_cuts, tolerance)``; ``fw[:n_cuts]`` holds the raw
+    cut deviations afterwards (none in mode free).
     """
     cx, cy, vx, vy, gx, gy, h, cap = head[0], head[1], head[2], head[3], head[4], head[5], \
         head[6], head[7]
     path = head[8] != 0.0
     nk = table.shape[0]
     ne = edges.shape[0]
+    nt = 3 * ne + 2
+    cuts = fw[0:3 * ne]                 # + crossings, - crossings, vertex directions
+    phis = fw[3 * ne:3 * ne + nt]
+    dist = fw[3 * ne + nt:3 * ne + 2 * nt]
+    ux = fw[3 * ne + 2 * nt:3 * ne + 3 * nt]
+    uy = fw[3 * ne + 3 * nt:3 * ne + 4 * nt]
+    bl = fw[3 * ne + 4 * nt:4 * ne + 4 * nt]
+    key = fw[4 * ne + 4 * nt:4 * ne + 4 * nt + nk]
+    order = iw[0:nt]
+    heap = iw[nt:2 * nt]
+    first = iw[2 * nt:3 * nt]
+    ok = iw[3 * nt:4 * nt]
+    near = iw[4 * nt:4 * nt + nk]
+    cand = iw[4 * nt + nk:4 * nt + 2 * nk]
+    st = iw[4 * nt + 2 * nk:4 * nt + 2 * nk + 2]
     r = math.hypot(vx, vy) * h
     heading = math.atan2(vy, vx)
-    # 1. the local tolerance, and which zones can meet the disk at all
+    # 1. the local tolerance, which zones can meet the disk at all, the offsets from c
     x = max(abs(cx), abs(cy)) + r
     for k in range(nk):
         e0 = int(table[k, 0])
@@ -251,6 +356,7 @@ def _solve_core(head, table, edges, cuts, bl, near, phis, dist, order, ok):
             ylo = min(ylo, py)
             yhi = max(yhi, py)
             amax = max(amax, abs(px), abs(py))
+            bl[i] = edges[i, 0] * (px - cx) + edges[i, 1] * (py - cy)
         if xlo <= cx + r and xhi >= cx - r and ylo <= cy + r and yhi >= cy - r:
             x = max(x, amax)
         # a zone off the disk grown by r (> tol) blocks nothing and holds no target
@@ -265,49 +371,55 @@ def _solve_core(head, table, edges, cuts, bl, near, phis, dist, order, ok):
     dy = gy - cy
     has_goal = math.hypot(dx, dy) > tol
     phi_g = _wrap_pi(math.atan2(dy, dx) - heading) if has_goal else 0.0
-    for i in range(ne):
-        bl[i] = edges[i, 0] * (edges[i, 2] - cx) + edges[i, 1] * (edges[i, 3] - cy)
     # 2. free
-    if not _any_blocks(path, edges, table, near, -1, bl, math.cos(heading), math.sin(heading),
-                       r, tol):
+    if _first_blocker(path, edges, table, near, -1, -1, bl, math.cos(heading),
+                      math.sin(heading), r, tol) < 0:
         return FREE, 0.0, -1, 0, tol
     # 3. cuts, in the reference's order: + crossings, - crossings, vertex directions
-    n = 0
+    n_p = 0
+    n_m = 0
+    n_v = 0
     off = heading - _PI
     lim = 1.0 + tol / r
-    for sgn in range(2):
-        for k in range(nk):
-            if not near[k]:
-                continue
-            e0 = int(table[k, 0])
-            for i in range(e0, e0 + int(table[k, 1])):
-                s = bl[i] / r
-                if not abs(s) <= lim:
-                    continue
-                nx = edges[i, 0]
-                ny = edges[i, 1]
-                w = r * math.sqrt(max(1.0 - s * s, 0.0))
-                tc = ny * (edges[i, 2] - cx) - nx * (edges[i, 3] - cy)
-                L = math.hypot(edges[i, 4] - edges[i, 2], edges[i, 5] - edges[i, 3])
-                tt = tc + w if sgn == 0 else tc - w
-                if tt >= -tol and tt <= L + tol:
-                    ac = math.acos(min(max(s, -1.0), 1.0))
-                    ang = math.atan2(ny, nx) + (ac if sgn == 0 else -ac)
-                    cuts[n] = (ang - off) % _TWO_PI - _PI
-                    n += 1
-    if path:
-        r2 = (r + tol) * (r + tol)
-        for k in range(nk):
-            if not near[k]:
-                continue
-            e0 = int(table[k, 0])
-            for i in range(e0, e0 + int(table[k, 1])):
-                rx = edges[i, 2] - cx
-                ry = edges[i, 3] - cy
+    r2 = (r + tol) * (r + tol)
+    for k in range(nk):
+        if not near[k]:
+            continue
+        e0 = int(table[k, 0])
+        for i in range(e0, e0 + int(table[k, 1])):
+            rx = edges[i, 2] - cx
+            ry = edges[i, 3] - cy
+            if path:
                 d2 = rx * rx + ry * ry
                 if d2 <= r2 and d2 > tol * tol:
-                    cuts[n] = (math.atan2(ry, rx) - off) % _TWO_PI - _PI
-                    n += 1
+                    cuts[2 * ne + n_v] = (math.atan2(ry, rx) - off) % _TWO_PI - _PI
+                    n_v += 1
+            s = bl[i] / r
+            if not abs(s) <= lim:
+                continue
+            nx = edges[i, 0]
+            ny = edges[i, 1]
+            w = r * math.sqrt(max(1.0 - s * s, 0.0))
+            tc = ny * rx - nx * ry
+            L = math.hypot(edges[i, 4] - edges[i, 2], edges[i, 5] - edges[i, 3])
+            tp = tc + w
+            tn = tc - w
+            okp = tp >= -tol and tp <= L + tol
+            okn = tn >= -tol and tn <= L + tol
+            if okp or okn:
+                ac = math.acos(min(max(s, -1.0), 1.0))
+                beta = math.atan2(ny, nx)
+                if okp:
+                    cuts[n_p] = (beta + ac - off) % _TWO_PI - _PI
+                    n_p += 1
+                if okn:
+                    cuts[ne + n_m] = (beta - ac - off) % _TWO_PI - _PI
+                    n_m += 1
+    for j in range(n_m):
+        cuts[n_p + j] = cuts[ne + j]
+    for j in range(n_v):
+        cuts[n_p + n_m + j] = cuts[2 * ne + j]
+    n = n_p + n_m + n_v
     # 4. avoid: candidates 0, the goal direction, the cuts, nearest the goal first
     n_cand = n + 2
     phis[0] = 0.0
@@ -316,21 +428,39 @@ def _solve_core(head, table, edges, cuts, bl, near, phis, dist, order, ok):
         phis[j + 2] = cuts[j]
     for t in range(n_cand):
         dist[t] = abs(_wrap(phis[t] - phi_g)) if has_goal else 0.0
-    if has_goal:
-        srt = np.argsort(dist[:n_cand])
+        heap[t] = t
+        ux[t] = math.nan
+        first[t] = -2
+        ok[t] = False
+    for i in range(n_cand // 2 - 1, -1, -1):
+        _sift(heap, i, n_cand, dist)
+    st[0] = 0
+    st[1] = n_cand
+    # path mode: a zone holding the robot (deeper than tol) blocks every direction
+    holder = -1
+    if path:
+        for k in range(nk):
+            e0 = int(table[k, 0])
+            held = True
+            for i in range(e0, e0 + int(table[k, 1])):
+                if not bl[i] - tol > 0.0:
+                    held = False
+                    break
+            if held:
+                holder = k
+                break
+    if holder >= 0:
         for t in range(n_cand):
-            order[t] = srt[t]
+            first[t] = holder
+        _nth(n_cand - 1, order, heap, st, dist)
+        best = -1
     else:
-        for t in range(n_cand):
-            order[t] = t
-    best = _search(path, edges, table, near, bl, phis, dist, order, ok, n_cand, heading, r,
-                   tol, atol, -1, has_goal)
+        best = _avoid(path, edges, table, near, bl, phis, dist, order, heap, st, ok, ux, uy,
+                      first, n_cand, heading, r, tol, atol, has_goal)
     if best >= 0:
         return AVOID, phis[best], -1, n, tol
     # 5. fallback: group zones under the cap, ascending cohesion, ties lower index
     nc = 0
-    cand = np.empty(nk, dtype=np.int64)
-    key = np.empty(nk)
     for k in range(nk):
         coh = table[k, 2]
         if not math.isnan(coh) and coh <= cap:
@@ -338,14 +468,23 @@ def _solve_core(head, table, edges, cuts, bl, near, phis, dist, order, ok):
             key[nc] = coh
             nc += 1
     if nc:
-        srt_c = np.argsort(key[:nc], kind="mergesort")
+        _nth(n_cand - 1, order, heap, st, dist)                 # the full order
+        srt = np.argsort(key[:nc], kind="mergesort")
         for j in range(nc):
-            m = cand[srt_c[j]]
-            best = _search(path, edges, table, near, bl, phis, dist, order, ok, n_cand,
-                           heading, r, tol, atol, m, has_goal)
+            m = cand[srt[j]]
+            best = _fallback(path, edges, table, near, bl, phis, dist, order, ok, ux,
+                             uy, first, n_cand, heading, r, tol, atol, m)
             if best >= 0:
                 return FALLBACK, phis[best], m, n, tol
     return INFEASIBLE, math.nan, -1, n, tol
+
+
+@njit(**_JIT)
+def _work_size(K, E):
+    """``(float, int)`` scratch entries :func:`_solve_core` needs for ``K`` zones, ``E``
+    edges."""
+    nt = 3 * E + 2
+    return 4 * E + 4 * nt + K, 4 * nt + 2 * K + 2
 
 
 @njit(**_JIT)
@@ -358,45 +497,56 @@ def _views(rec):
 
 
 @njit(**_JIT)
-def _target(head, phi):
-    """``(x, y, |p - g|)`` of ``p(phi)``."""
+def _finish(head, table, mode, phi, row):
+    """``(phi, zone index, target x, target y, objective)`` of a core answer."""
+    if mode == INFEASIBLE:
+        return math.nan, -1, math.nan, math.nan, math.nan
+    if phi <= -_PI:
+        phi = _PI
+    zone = int(table[row, 3]) if row >= 0 else -1
     r = math.hypot(head[2], head[3]) * head[6]
     a = math.atan2(head[3], head[2]) + phi
     tx = head[0] + r * math.cos(a)
     ty = head[1] + r * math.sin(a)
-    return tx, ty, math.hypot(tx - head[4], ty - head[5])
+    return phi, zone, tx, ty, math.hypot(tx - head[4], ty - head[5])
 
 
 @njit(**_JIT)
 def _solve_record(rec, cuts):
     head, table, edges = _views(rec)
-    ne = edges.shape[0]
-    nt = 3 * ne + 2
-    bl = np.empty(ne)
-    near = np.empty(table.shape[0], dtype=np.bool_)
-    phis = np.empty(nt)
-    dist = np.empty(nt)
-    order = np.empty(nt, dtype=np.int64)
-    ok = np.empty(nt, dtype=np.bool_)
-    mode, phi, row, n, tol = _solve_core(head, table, edges, cuts, bl, near, phis, dist, order,
-                                         ok)
-    zone = -1
-    if mode == INFEASIBLE:
-        return mode, math.nan, zone, n, math.nan, math.nan, math.nan, tol
-    if phi <= -_PI:
-        phi = _PI
-    if row >= 0:
-        zone = int(table[row, 3])
-    tx, ty, obj = _target(head, phi)
+    nf, ni = _work_size(table.shape[0], edges.shape[0])
+    fw = np.empty(nf)
+    iw = np.empty(ni, dtype=np.int64)
+    mode, phi, row, n, tol = _solve_core(head, table, edges, fw, iw)
+    for j in range(n):
+        cuts[j] = fw[j]
+    phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row)
     return mode, phi, zone, n, tx, ty, obj, tol
 
 
-def solve_record(rec: np.ndarray, cuts: np.ndarray):
+@njit(**_JIT)
+def solve_record(rec, cuts):
     """One problem's record (:func:`comet_opt.solvers.exact.record`): ``(mode code, phi, zone
     index or -1, n_cuts, target x, target y, objective)``; ``cuts[:n_cuts]`` receives the raw
     cut deviations (``cuts`` needs ``3 E`` entries)."""
     mode, phi, zone, n, tx, ty, obj, _ = _solve_record(rec, cuts)
     return mode, phi, zone, n, tx, ty, obj
+
+
+def record_solver(rec: np.ndarray, cuts: np.ndarray):
+    """:func:`solve_record` for arguments typed like ``rec`` and ``cuts``, as the compiled entry
+    point itself when numba exposes it (it skips the per-call type dispatch, about a third of a
+    microsecond; the caller guarantees the types: read-only C-contiguous float64 records and
+    writable float64 cut buffers), else the dispatcher."""
+    solve_record(rec, cuts)
+    try:
+        sig = (numba.typeof(rec), numba.typeof(cuts))
+        for key, res in solve_record.overloads.items():
+            if tuple(key) == sig:
+                return res.entry_point
+    except (AttributeError, TypeError):              # another numba: keep the dispatcher
+        pass
+    return solve_record
 
 
 def tolerance_of(rec: np.ndarray) -> float:
@@ -405,28 +555,34 @@ def tolerance_of(rec: np.ndarray) -> float:
     return float(_solve_record(rec, np.empty(3 * int(rec[10])))[7])
 
 
-@njit(parallel=True, **_JIT)
-def _solve_records(buf, offsets, mode, phi, zone, objective):
-    """Every record ``buf[offsets[b]:offsets[b + 1]]``, in parallel over ``b``."""
-    for b in prange(offsets.shape[0] - 1):
-        rec = buf[offsets[b]:offsets[b + 1]]
-        md, ph, zn, _, _, _, obj, _ = _solve_record(rec, np.empty(3 * int(rec[10])))
-        mode[b] = md
-        phi[b] = ph
-        zone[b] = zn
-        objective[b] = obj
-
-
 @njit(**_JIT)
-def _solve_records_serial(buf, offsets, mode, phi, zone, objective):
-    """:func:`_solve_records` on the calling thread (one thread, or a small batch)."""
-    for b in range(offsets.shape[0] - 1):
-        rec = buf[offsets[b]:offsets[b + 1]]
-        md, ph, zn, _, _, _, obj, _ = _solve_record(rec, np.empty(3 * int(rec[10])))
+def _solve_range(buf, offsets, b0, b1, mode, phi, zone, objective):
+    """Records ``b0 <= b < b1`` on the calling thread, with one scratch buffer."""
+    nf = 0
+    ni = 0
+    for b in range(b0, b1):
+        o = offsets[b]
+        f, i = _work_size(int(buf[o + 9]), int(buf[o + 10]))
+        nf = max(nf, f)
+        ni = max(ni, i)
+    fw = np.empty(nf)
+    iw = np.empty(ni, dtype=np.int64)
+    for b in range(b0, b1):
+        head, table, edges = _views(buf[offsets[b]:offsets[b + 1]])
+        md, ph, row, _, _ = _solve_core(head, table, edges, fw, iw)
+        ph, zn, _, _, obj = _finish(head, table, md, ph, row)
         mode[b] = md
         phi[b] = ph
         zone[b] = zn
         objective[b] = obj
+
+
+@njit(parallel=True, **_JIT)
+def _solve_records(buf, offsets, chunks, mode, phi, zone, objective):
+    """Every record ``buf[offsets[b]:offsets[b + 1]]``, in parallel over chunks of
+    problems (``chunks[j]:chunks[j + 1]``)."""
+    for j in prange(chunks.shape[0] - 1):
+        _solve_range(buf, offsets, chunks[j], chunks[j + 1], mode, phi, zone, objective)
 
 
 #: Batches smaller than this run on the calling thread (no thread pool start-up).
@@ -449,13 +605,17 @@ def solve_records(buf: np.ndarray, offsets: np.ndarray, threads: int | None = No
         return mode, phi, zone, obj
     n = max_threads() if threads is None else max(1, min(int(threads), max_threads()))
     if n == 1 or B < PARALLEL_MIN:
-        _solve_records_serial(buf, offsets, mode, phi, zone, obj)
+        _solve_range(buf, offsets, 0, B, mode, phi, zone, obj)
         return mode, phi, zone, obj
+    # chunks of about equal work (record sizes), several per thread for balance
+    work = np.cumsum(np.diff(offsets))
+    cuts = np.searchsorted(work, np.linspace(0, work[-1], 8 * n + 1)[1:-1])
+    chunks = np.unique(np.concatenate([[0], cuts, [B]])).astype(np.int64)
     with _PARALLEL_LOCK:                       # the fork-safe layer is not thread-safe
         prev = numba.get_num_threads()
         numba.set_num_threads(n)
         try:
-            _solve_records(buf, offsets, mode, phi, zone, obj)
+            _solve_records(buf, offsets, chunks, mode, phi, zone, obj)
         finally:
             numba.set_num_threads(prev)
     return mode, phi, zone, obj
@@ -475,13 +635,14 @@ def warm_up() -> float:
                       [-1.0, 0.0, 0.5, 2.0, 0.5, -2.0], [0.0, -1.0, 0.5, -2.0, 4.5, -2.0]])
     head = [0.0, 0.0, 1.0, 0.0, 8.0, 0.5, 2.0, math.inf, 0.0, 1.0, 4.0]
     rec = np.concatenate([head, [0.0, 4.0, 1.0, 0.0], edges.ravel()])
+    rec.setflags(write=False)                    # records are read-only (exact.record)
     solve_record(rec, np.empty(12))
     path = rec.copy()
     path[8] = 1.0
     buf = np.concatenate([rec, path])
     offsets = np.array([0, rec.size, 2 * rec.size])
     out = (np.empty(2, np.int64), np.empty(2), np.empty(2, np.int64), np.empty(2))
-    _solve_records_serial(buf, offsets, *out)
+    _solve_range(buf, offsets, 0, 2, *out)
     # load the parallel kernel without starting its threads (fork safety of the parent)
-    _solve_records.compile(tuple(numba.typeof(a) for a in (buf, offsets, *out)))
+    _solve_records.compile(tuple(numba.typeof(a) for a in (buf, offsets, offsets, *out)))
     return time.perf_counter() - t0
