@@ -16,10 +16,15 @@ both modes), the realistic mix of issue 15. Rows (us per solve: median and p90):
 * ``exact-blocked``: ``exact`` on the problems that are not ``free`` (mode free returns after
   one point test);
 * ``grid-3600``: avoid mode on a 0.1 deg grid (the reference a user would write first);
-* ``batched-Nt``: :func:`~comet_opt.solvers.batched.pack_flat` then
-  :func:`~comet_opt.solvers.batched.solve_flat` on fresh problem objects (records built inside
-  the timing: end to end) with N threads; ``batched-kernel-Nt`` the kernel alone on a packed
-  batch. Problems per second.
+* ``batched-Nt``: :meth:`~comet_opt.solvers.batched.FlatBatch.from_arrays` then
+  :func:`~comet_opt.solvers.batched.solve_flat` with N threads, end to end from arrays
+  (vectorised packing included); ``batched-objects-Nt`` the same from fresh
+  :class:`DeviationProblem` objects (:func:`~comet_opt.solvers.batched.pack_flat`: each
+  problem's record built in the timing, in Python); ``batched-kernel-Nt`` the kernel alone on
+  a packed batch. Problems per second; ``vs scalar`` against ``exact`` in a loop (one core).
+
+The exact, exact-cold, exact-numpy and daqp-qp rows are timed interleaved, problem by problem,
+so that load swings on a shared machine hit all of them alike.
 
 ``--agreement N`` solves N random problems (crowds, random polygons, far coordinates, both
 modes) with the kernel, the batched path and the numpy reference and counts disagreements
@@ -47,7 +52,7 @@ import numpy as np
 from comet_opt import CometParams
 from comet_opt.method.freezing_zone import inflate
 from comet_opt.solvers import DeviationProblem, Zone
-from comet_opt.solvers.batched import MODE_NAMES, pack_flat, solve_flat
+from comet_opt.solvers.batched import MODE_NAMES, FlatBatch, pack_flat, solve_flat
 from comet_opt.solvers.exact import blocked_mask, solve, solve_reference, warm_up
 
 GRID = 3600          # brute-force reference: 0.1 deg steps
@@ -125,13 +130,18 @@ def time_each(fn, items, repeats):
     return np.array(ts) * 1e6
 
 
-def cold_times(probs, repeats):
-    """``exact`` on problems never solved before: their records are built in the timing."""
-    ts = []
+def time_interleaved(fns, items, repeats):
+    """``{name: us per call}`` with the solvers timed one after the other on each item, so
+    that a load swing on a shared machine hits every solver alike."""
+    ts = {name: [] for name in fns}
     for _ in range(repeats):
-        objs = [fresh(p) for p in probs]
-        ts.append(time_each(solve, objs, 1))
-    return np.concatenate(ts)
+        for x in items:
+            for name, (fn, arg) in fns.items():
+                a = arg(x)
+                t = time.perf_counter()
+                fn(a)
+                ts[name].append(time.perf_counter() - t)
+    return {name: np.array(v) * 1e6 for name, v in ts.items()}
 
 
 def stats(ts):
@@ -153,6 +163,36 @@ def batched_rate(probs, n, threads, repeats=3):
         solve_flat(batch, threads)
         best_k = min(best_k, time.perf_counter() - t0)
     return n / best_e2e, n / best_k
+
+
+def as_arrays(probs):
+    """The problems as the arrays of :meth:`FlatBatch.from_arrays` (a sweep's own data)."""
+    zs = [[z for z in p.zones if z.has_interior] for p in probs]
+    flat = [z for zz in zs for z in zz]
+    return dict(
+        position=np.array([p.position for p in probs]),
+        velocity=np.array([p.velocity for p in probs]), goal=np.array([p.goal for p in probs]),
+        horizon=np.array([p.horizon for p in probs]),
+        zone_counts=np.array([len(zz) for zz in zs]),
+        edge_counts=np.array([len(z.A) for z in flat]),
+        normals=np.concatenate([z.A for z in flat]),
+        starts=np.concatenate([z.vertices for z in flat]),
+        ends=np.concatenate([np.roll(z.vertices, -1, axis=0) for z in flat]),
+        cohesion=np.array([np.nan if z.cohesion is None else z.cohesion for z in flat]),
+        path=np.array([p.constraint == "path" for p in probs]),
+        fallback_max_cohesion=np.array([p.fallback_max_cohesion for p in probs]))
+
+
+def arrays_rate(probs, n, threads, repeats=3):
+    """Problems per second of ``FlatBatch.from_arrays`` then ``solve_flat`` (end to end from
+    arrays: vectorised packing, no Python per problem)."""
+    arrays = as_arrays([probs[i % len(probs)] for i in range(n)])
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        solve_flat(FlatBatch.from_arrays(**arrays), threads)
+        best = min(best, time.perf_counter() - t0)
+    return n / best
 
 
 def agreement(n, seed=1):
@@ -223,14 +263,14 @@ def main(argv=None) -> int:
             modes = [solve(p).mode for p in probs]           # records built once
             blocked = [p for p, m in zip(probs, modes, strict=True) if m != "free"]
             share = round(len(blocked) / len(probs), 2)
-            qps = [daqp_qp(p) for p in probs]
-            timed = {
-                "exact": time_each(solve, probs, args.repeats),
-                "exact-cold": cold_times(probs, args.repeats),
-                "exact-numpy": time_each(solve_reference, probs, args.repeats),
-                "daqp-qp": time_each(lambda q: daqp.solve(*q), qps, args.repeats),
-                "grid-3600": time_each(brute_force, probs[: max(20, len(probs) // 5)], 1),
-            }
+            qps = {id(p): daqp_qp(p) for p in probs}
+            timed = time_interleaved({
+                "exact": (solve, lambda p: p),
+                "exact-cold": (solve, fresh),
+                "exact-numpy": (solve_reference, lambda p: p),
+                "daqp-qp": (lambda q: daqp.solve(*q), lambda p, qps=qps: qps[id(p)]),
+            }, probs, args.repeats)
+            timed["grid-3600"] = time_each(brute_force, probs[: max(20, len(probs) // 5)], 1)
             if blocked:
                 timed["exact-blocked"] = time_each(solve, blocked, args.repeats)
             for name, ts in timed.items():
@@ -251,9 +291,13 @@ def main(argv=None) -> int:
         n_b = args.batch if nz <= 10 else max(1000, args.batch // 5)
         scalar = 1e6 / np.mean([scalar_mean[(c, nz)] for c in ("endpoint", "path")])
         for th in sorted({1, args.threads}):
+            arr = arrays_rate(probs, n_b, th)
+            brows.append({"zones": nz, "constraint": "both", "threads": th,
+                          "solver": f"batched-{th}t", "problems_per_s": round(arr),
+                          "vs_scalar": round(arr / scalar, 1)})
             e2e, kern = batched_rate(probs, n_b, th)
             brows.append({"zones": nz, "constraint": "both", "threads": th,
-                          "solver": f"batched-{th}t", "problems_per_s": round(e2e),
+                          "solver": f"batched-objects-{th}t", "problems_per_s": round(e2e),
                           "vs_scalar": round(e2e / scalar, 1)})
             brows.append({"zones": nz, "constraint": "both", "threads": th,
                           "solver": f"batched-kernel-{th}t", "problems_per_s": round(kern),
@@ -262,8 +306,8 @@ def main(argv=None) -> int:
                       "problems_per_s": round(scalar), "vs_scalar": 1.0})
     all_probs = [p for nz in ZONES for p in by_zones[nz]]
     mix_scalar = 1e6 / float(np.mean(mix["exact"]))
-    mix_e2e_1, _ = batched_rate(all_probs, args.batch, 1)
-    mix_e2e_n, _ = batched_rate(all_probs, args.batch, args.threads)
+    mix_e2e_1 = arrays_rate(all_probs, args.batch, 1)
+    mix_e2e_n = arrays_rate(all_probs, args.batch, args.threads)
     brows.append({"zones": "1-50", "constraint": "both", "threads": 1, "solver": "batched-1t",
                   "problems_per_s": round(mix_e2e_1), "vs_scalar": round(mix_e2e_1 / mix_scalar,
                                                                         1)})
@@ -272,6 +316,10 @@ def main(argv=None) -> int:
                   "vs_scalar": round(mix_e2e_n / mix_scalar, 1)})
     brows.append({"zones": "1-50", "constraint": "both", "threads": 1, "solver": "exact-loop",
                   "problems_per_s": round(mix_scalar), "vs_scalar": 1.0})
+    mix_numpy = 1e6 / float(np.mean(mix["exact-numpy"]))
+    brows.append({"zones": "1-50", "constraint": "both", "threads": 1,
+                  "solver": "exact-numpy-loop", "problems_per_s": round(mix_numpy),
+                  "vs_scalar": round(mix_numpy / mix_scalar, 2)})
 
     def rate(nz, th):
         return next(r["problems_per_s"] for r in brows
@@ -286,6 +334,8 @@ def main(argv=None) -> int:
                                      "target": "<= 5"},
         "batched_1t_over_scalar_mix": {"value": round(mix_e2e_1 / mix_scalar, 1),
                                        "target": ">= 20"},
+        "batched_1t_over_numpy_scalar_mix": {"value": round(mix_e2e_1 / mix_numpy, 1),
+                                             "target": ">= 20"},
         f"batched_{args.threads}t_1_zone_per_s": {"value": rate(1, args.threads),
                                                   "target": ">= 1000000"},
         f"batched_{args.threads}t_10_zones_per_s": {"value": rate(10, args.threads),
@@ -327,7 +377,7 @@ def main(argv=None) -> int:
         print(f"{r['constraint']:<10}{r['zones']!s:>6}  {r['solver']:<14}{r['median_us']:>10.2f}"
               f"{r['p90_us']:>10.2f}{r['median_us'] / base[(r['constraint'], r['zones'])]:>10.2f}"
               f"{share:>10}")
-    print("\nbatched, problems per second (end to end: fresh problems packed and solved)")
+    print("\nbatched, problems per second (packing included; from arrays unless 'objects')")
     print(f"{'zones':>6}  {'solver':<18}{'threads':>8}{'problems/s':>14}{'vs scalar':>11}")
     for r in brows:
         print(f"{r['zones']!s:>6}  {r['solver']:<18}{r['threads']:>8}{r['problems_per_s']:>14}"

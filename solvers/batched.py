@@ -117,11 +117,12 @@ class FlatBatch:
         E = int(ne.sum())
         coh = np.full(K, np.nan) if cohesion is None else np.asarray(cohesion, float)
         zone_of = np.repeat(np.arange(B), nz)                       # problem of each zone
-        zfirst = np.concatenate([[0], np.cumsum(nz)])               # first zone per problem
-        efirst_z = np.concatenate([[0], np.cumsum(ne)])[:-1]        # first edge per zone
-        eprob = np.zeros(B + 1, np.int64)                            # first edge per problem
-        np.add.at(eprob, zone_of + 1, ne)
-        eprob = np.cumsum(eprob)
+        zfirst = np.zeros(B + 1, np.int64)                          # first zone per problem
+        np.cumsum(nz, out=zfirst[1:])
+        ecum = np.zeros(K + 1, np.int64)                            # first edge per zone
+        np.cumsum(ne, out=ecum[1:])
+        efirst_z = ecum[:-1]
+        eprob = ecum[zfirst]                                        # first edge per problem
         head = np.empty((B, RECORD_HEAD))
         head[:, 0:2] = c
         head[:, 2:4] = np.asarray(velocity, float).reshape(B, 2)
@@ -143,6 +144,11 @@ class FlatBatch:
         size = RECORD_HEAD + RECORD_ZONE * nz + RECORD_EDGE * head[:, 10].astype(np.int64)
         offsets = np.concatenate([[0], np.cumsum(size)]).astype(np.int64)
         buf = np.empty(int(offsets[-1]))
+        if _has_kernel():                      # compiled copy, problem by problem
+            from .exact_numba import pack_records
+
+            pack_records(head, zfirst, rows, eprob, edges, offsets, buf)
+            return cls(buf, offsets)
         # scatter: head, then zone rows, then edge rows of each problem
         idx_h = offsets[:-1, None] + np.arange(RECORD_HEAD)
         buf[idx_h] = head

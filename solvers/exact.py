@@ -48,40 +48,43 @@ RECORD_ZONE = 4
 RECORD_EDGE = 6
 
 
+def _zone_rows(zone) -> np.ndarray:
+    """A zone's ``(n, 6)`` edge rows, flattened (cached on the zone: a zone is often in
+    several problems, CoMet's and Frozone's)."""
+    e = zone.__dict__.get("_edge_rows")
+    if e is None:
+        V = zone.vertices
+        e = np.empty((V.shape[0], RECORD_EDGE))
+        e[:, 0:2] = zone.A
+        e[:, 2:4] = V
+        e[:-1, 4:6] = V[1:]
+        e[-1, 4:6] = V[0]
+        e = e.reshape(-1)
+        e.setflags(write=False)
+        zone.__dict__["_edge_rows"] = e               # frozen dataclass: cache by hand
+    return e
+
+
 def record(problem: DeviationProblem) -> np.ndarray:
     """The problem as one float64 array (:data:`RECORD_HEAD`; cached on the problem)."""
     rec = problem.__dict__.get("_record")
     if rec is not None:
         return rec
-    ks = [k for k, z in enumerate(problem.zones) if z.A.shape[0] >= 3]
-    K = len(ks)
+    rows: list[float] = []
+    blocks = []
+    n = 0
+    for k, z in enumerate(problem.zones):
+        m = z.A.shape[0]
+        if m < 3:
+            continue
+        rows += (n, m, math.nan if z.cohesion is None else z.cohesion, k)
+        blocks.append(_zone_rows(z))
+        n += m
     c, v, g = problem.position, problem.velocity, problem.goal
-    head = (c[0], c[1], v[0], v[1], g[0], g[1], problem.horizon, problem.fallback_max_cohesion,
-            1.0 if problem.constraint == "path" else 0.0)
-    if not K:
-        rec = np.array([*head, 0.0, 0.0])
-    else:
-        zs = [problem.zones[k] for k in ks]
-        counts = np.fromiter((z.A.shape[0] for z in zs), np.intp, K)
-        E = int(counts.sum())
-        t0 = RECORD_HEAD + RECORD_ZONE * K
-        rec = np.empty(t0 + RECORD_EDGE * E)
-        rec[:RECORD_HEAD - 2] = head
-        rec[RECORD_HEAD - 2] = K
-        rec[RECORD_HEAD - 1] = E
-        rows = rec[RECORD_HEAD:t0].reshape(K, RECORD_ZONE)
-        first = np.zeros(K, np.intp)
-        np.cumsum(counts[:-1], out=first[1:])
-        rows[:, 0] = first
-        rows[:, 1] = counts
-        rows[:, 2] = [math.nan if z.cohesion is None else z.cohesion for z in zs]
-        rows[:, 3] = ks
-        edges = rec[t0:].reshape(E, RECORD_EDGE)
-        edges[:, 0:2] = np.concatenate([z.A for z in zs]) if K > 1 else zs[0].A
-        edges[:, 2:4] = np.concatenate([z.vertices for z in zs]) if K > 1 else zs[0].vertices
-        nxt = np.arange(1, E + 1)
-        nxt[first + counts - 1] = first                      # W_i = V_{i+1} within a zone
-        edges[:, 4:6] = edges[nxt, 2:4]
+    head = [*c.tolist(), *v.tolist(), *g.tolist(), problem.horizon,
+            problem.fallback_max_cohesion, 1.0 if problem.constraint == "path" else 0.0,
+            len(rows) // RECORD_ZONE, n, *rows]
+    rec = np.concatenate([head, *blocks]) if blocks else np.array(head, dtype=float)
     rec.setflags(write=False)
     problem.__dict__["_record"] = rec                       # frozen dataclass: cache by hand
     return rec

@@ -43,7 +43,7 @@ import numpy as np
 from comet_opt.core.problem import TOL_REL, TOL_ULP
 
 __all__ = ["cache_dir", "warm_up", "solve_record", "record_solver", "solve_records",
-           "tolerance_of",
+           "pack_records", "tolerance_of",
            "max_threads", "FREE", "AVOID", "FALLBACK", "INFEASIBLE"]
 
 FREE, AVOID, FALLBACK, INFEASIBLE = 0, 1, 2, 3
@@ -309,34 +309,20 @@ def _fallback(path, edges, table, near, bl, phis, dist, order, ok, ux, uy, first
 
 
 @njit(**_JIT)
-def _solve_core(head, table, edges, fw, iw):
+def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok,
+                near, cand, st):
     """One problem: ``head`` the record's first fields, ``table`` its zone rows, ``edges`` its
-    edge rows (views of the record); ``fw`` (float) and ``iw`` (int) are scratch of at least
-    :func:`_work_size` entries.
+    edge rows (views of the record); the rest is scratch (:func:`_scratch`), at least as long
+    as this problem needs.
 
-    Returns ``(mode, phi, zone row or -1, n_cuts, tolerance)``; ``fw[:n_cuts]`` holds the raw
-    cut deviations afterwards (none in mode free).
+    Returns ``(mode, phi, zone row or -1, n_cuts, tolerance)``; ``cuts[:n_cuts]`` holds the
+    raw cut deviations afterwards (none in mode free).
     """
     cx, cy, vx, vy, gx, gy, h, cap = head[0], head[1], head[2], head[3], head[4], head[5], \
         head[6], head[7]
     path = head[8] != 0.0
     nk = table.shape[0]
     ne = edges.shape[0]
-    nt = 3 * ne + 2
-    cuts = fw[0:3 * ne]                 # + crossings, - crossings, vertex directions
-    phis = fw[3 * ne:3 * ne + nt]
-    dist = fw[3 * ne + nt:3 * ne + 2 * nt]
-    ux = fw[3 * ne + 2 * nt:3 * ne + 3 * nt]
-    uy = fw[3 * ne + 3 * nt:3 * ne + 4 * nt]
-    bl = fw[3 * ne + 4 * nt:4 * ne + 4 * nt]
-    key = fw[4 * ne + 4 * nt:4 * ne + 4 * nt + nk]
-    order = iw[0:nt]
-    heap = iw[nt:2 * nt]
-    first = iw[2 * nt:3 * nt]
-    ok = iw[3 * nt:4 * nt]
-    near = iw[4 * nt:4 * nt + nk]
-    cand = iw[4 * nt + nk:4 * nt + 2 * nk]
-    st = iw[4 * nt + 2 * nk:4 * nt + 2 * nk + 2]
     r = math.hypot(vx, vy) * h
     heading = math.atan2(vy, vx)
     # 1. the local tolerance, which zones can meet the disk at all, the offsets from c
@@ -480,11 +466,13 @@ def _solve_core(head, table, edges, fw, iw):
 
 
 @njit(**_JIT)
-def _work_size(K, E):
-    """``(float, int)`` scratch entries :func:`_solve_core` needs for ``K`` zones, ``E``
-    edges."""
+def _scratch(K, E):
+    """Scratch for problems of up to ``K`` zones and ``E`` edges (:func:`_solve_core`)."""
     nt = 3 * E + 2
-    return 4 * E + 4 * nt + K, 4 * nt + 2 * K + 2
+    return (np.empty(3 * E), np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt),
+            np.empty(E), np.empty(K), np.empty(nt, np.int64), np.empty(nt, np.int64),
+            np.empty(nt, np.int64), np.empty(nt, np.int64), np.empty(K, np.int64),
+            np.empty(K, np.int64), np.empty(2, np.int64))
 
 
 @njit(**_JIT)
@@ -514,12 +502,14 @@ def _finish(head, table, mode, phi, row):
 @njit(**_JIT)
 def _solve_record(rec, cuts):
     head, table, edges = _views(rec)
-    nf, ni = _work_size(table.shape[0], edges.shape[0])
-    fw = np.empty(nf)
-    iw = np.empty(ni, dtype=np.int64)
-    mode, phi, row, n, tol = _solve_core(head, table, edges, fw, iw)
-    for j in range(n):
-        cuts[j] = fw[j]
+    nk = table.shape[0]
+    ne = edges.shape[0]
+    nt = 3 * ne + 2
+    mode, phi, row, n, tol = _solve_core(
+        head, table, edges, cuts, np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt),
+        np.empty(ne), np.empty(nk), np.empty(nt, np.int64), np.empty(nt, np.int64),
+        np.empty(nt, np.int64), np.empty(nt, np.int64), np.empty(nk, np.int64),
+        np.empty(nk, np.int64), np.empty(2, np.int64))
     phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row)
     return mode, phi, zone, n, tx, ty, obj, tol
 
@@ -557,19 +547,18 @@ def tolerance_of(rec: np.ndarray) -> float:
 
 @njit(**_JIT)
 def _solve_range(buf, offsets, b0, b1, mode, phi, zone, objective):
-    """Records ``b0 <= b < b1`` on the calling thread, with one scratch buffer."""
-    nf = 0
-    ni = 0
+    """Records ``b0 <= b < b1`` on the calling thread, with one set of scratch arrays."""
+    K = 0
+    E = 0
     for b in range(b0, b1):
-        o = offsets[b]
-        f, i = _work_size(int(buf[o + 9]), int(buf[o + 10]))
-        nf = max(nf, f)
-        ni = max(ni, i)
-    fw = np.empty(nf)
-    iw = np.empty(ni, dtype=np.int64)
+        K = max(K, int(buf[offsets[b] + 9]))
+        E = max(E, int(buf[offsets[b] + 10]))
+    (cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok, near, cand,
+     st) = _scratch(K, E)
     for b in range(b0, b1):
         head, table, edges = _views(buf[offsets[b]:offsets[b + 1]])
-        md, ph, row, _, _ = _solve_core(head, table, edges, fw, iw)
+        md, ph, row, _, _ = _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key,
+                                        order, heap, first, ok, near, cand, st)
         ph, zn, _, _, obj = _finish(head, table, md, ph, row)
         mode[b] = md
         phi[b] = ph
@@ -583,6 +572,27 @@ def _solve_records(buf, offsets, chunks, mode, phi, zone, objective):
     problems (``chunks[j]:chunks[j + 1]``)."""
     for j in prange(chunks.shape[0] - 1):
         _solve_range(buf, offsets, chunks[j], chunks[j + 1], mode, phi, zone, objective)
+
+
+@njit(**_JIT)
+def pack_records(head, zone_ptr, rows, edge_ptr, edges, offsets, buf):
+    """Write records into ``buf`` (at ``offsets``) from per-problem ``head`` rows ``(B, 11)``,
+    zone rows ``(K, 4)`` and edge rows ``(E, 6)``, problem ``b`` owning zones
+    ``zone_ptr[b]:zone_ptr[b + 1]`` and edges ``edge_ptr[b]:edge_ptr[b + 1]``
+    (:meth:`comet_opt.solvers.batched.FlatBatch.from_arrays`)."""
+    for b in range(head.shape[0]):
+        o = offsets[b]
+        for j in range(11):
+            buf[o + j] = head[b, j]
+        o += 11
+        for k in range(zone_ptr[b], zone_ptr[b + 1]):
+            for j in range(4):
+                buf[o + j] = rows[k, j]
+            o += 4
+        for i in range(edge_ptr[b], edge_ptr[b + 1]):
+            for j in range(6):
+                buf[o + j] = edges[i, j]
+            o += 6
 
 
 #: Batches smaller than this run on the calling thread (no thread pool start-up).
@@ -645,4 +655,7 @@ def warm_up() -> float:
     _solve_range(buf, offsets, 0, 2, *out)
     # load the parallel kernel without starting its threads (fork safety of the parent)
     _solve_records.compile(tuple(numba.typeof(a) for a in (buf, offsets, offsets, *out)))
+    packed = np.empty(rec.size)
+    pack_records(np.array([rec[:11]]), np.array([0, 1]), np.array([rec[11:15]]),
+                 np.array([0, 4]), edges, np.array([0, rec.size]), packed)
     return time.perf_counter() - t0
