@@ -13,7 +13,8 @@ smoothness (RMS linear and angular jerk of the executed speeds, sign changes of 
 smallest clearance to a zone (``min_clearance_m``) and to a person's safety disc
 (``min_person_clearance_m``). All backends run in the same process, one after the other, so
 the ratios (``speedup_vs_ipopt`` for the solve, ``step_speedup_vs_ipopt`` for the step) are
-side by side.
+side by side. ``python_overhead_share`` (``py share``) is the step's own work around the backend
+solve, ``(step median - solve median) / step median`` (issue 15 target: <= 0.30).
 
     python benchmarks/bench_mpc.py               # 150 steps (15 s) per backend
     python benchmarks/bench_mpc.py --people 10   # the same with 10 walking people
@@ -178,6 +179,9 @@ def main() -> int:
         rows[-1]["wall_s"] = time.perf_counter() - t0
     ip = next((r for r in rows if r["backend"] == "ipopt"), None)
     for r in rows:
+        # the controller's own work around the backend solve, as a share of the step
+        r["python_overhead_us"] = r["step_median_us"] - r["median_us"]
+        r["python_overhead_share"] = r["python_overhead_us"] / r["step_median_us"]
         r["speedup_vs_ipopt"] = ip["median_us"] / r["median_us"] if ip else None
         r["step_speedup_vs_ipopt"] = ip["step_median_us"] / r["step_median_us"] if ip \
             else None
@@ -187,7 +191,7 @@ def main() -> int:
     hdr = (f"{'backend':16s} {'med us':>8s} {'p90 us':>8s} {'step med':>9s} {'step p90':>9s} "
            f"{'success':>7s} {'u0 err max':>10s} {'u0 err med':>10s} {'jerk':>6s} "
            f"{'ang jerk':>8s} {'w flips':>7s} {'goal':>5s} {'clear m':>7s} {'x ipopt':>7s} "
-           f"{'step x':>6s} {'relaxed':>7s} {'person m':>8s}")
+           f"{'step x':>6s} {'relaxed':>7s} {'person m':>8s} {'py share':>8s}")
     print(f"N = 20, dt = 0.1 s, 10 moving zones, {args.people} walking people, turtlebot4, "
           f"{steps} steps max per backend; times in us (solve = backend, step = whole step())")
     print(hdr)
@@ -202,7 +206,8 @@ def main() -> int:
               f"{str(r['reached_goal']):>5s} {r['min_clearance_m']:7.3f} "
               f"{r['speedup_vs_ipopt'] or float('nan'):7.1f} "
               f"{r['step_speedup_vs_ipopt'] or float('nan'):6.1f} {r['relaxed_rate']:7.2f} "
-              f"{(r['min_person_clearance_m'] if args.people else float('nan')):8.3f}")
+              f"{(r['min_person_clearance_m'] if args.people else float('nan')):8.3f} "
+              f"{r['python_overhead_share']:8.2f}")
     return 0
 
 

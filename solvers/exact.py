@@ -48,43 +48,39 @@ RECORD_ZONE = 4
 RECORD_EDGE = 6
 
 
-def _zone_rows(zone) -> np.ndarray:
-    """A zone's ``(n, 6)`` edge rows, flattened (cached on the zone: a zone is often in
-    several problems, CoMet's and Frozone's)."""
-    e = zone.__dict__.get("_edge_rows")
-    if e is None:
-        V = zone.vertices
-        e = np.empty((V.shape[0], RECORD_EDGE))
-        e[:, 0:2] = zone.A
-        e[:, 2:4] = V
-        e[:-1, 4:6] = V[1:]
-        e[-1, 4:6] = V[0]
-        e = e.reshape(-1)
-        e.setflags(write=False)
-        zone.__dict__["_edge_rows"] = e               # frozen dataclass: cache by hand
-    return e
-
-
 def record(problem: DeviationProblem) -> np.ndarray:
     """The problem as one float64 array (:data:`RECORD_HEAD`; cached on the problem)."""
     rec = problem.__dict__.get("_record")
     if rec is not None:
         return rec
+    live = [(k, z) for k, z in enumerate(problem.zones) if z.A.shape[0] >= 3]
+    K = len(live)
     rows: list[float] = []
-    blocks = []
     n = 0
-    for k, z in enumerate(problem.zones):
+    for k, z in live:
         m = z.A.shape[0]
-        if m < 3:
-            continue
         rows += (n, m, math.nan if z.cohesion is None else z.cohesion, k)
-        blocks.append(_zone_rows(z))
         n += m
     c, v, g = problem.position, problem.velocity, problem.goal
     head = [*c.tolist(), *v.tolist(), *g.tolist(), problem.horizon,
-            problem.fallback_max_cohesion, 1.0 if problem.constraint == "path" else 0.0,
-            len(rows) // RECORD_ZONE, n, *rows]
-    rec = np.concatenate([head, *blocks]) if blocks else np.array(head, dtype=float)
+            problem.fallback_max_cohesion, 1.0 if problem.constraint == "path" else 0.0, K, n,
+            *rows]
+    rec = np.empty(len(head) + RECORD_EDGE * n)
+    rec[:len(head)] = head
+    if K:
+        edges = rec[len(head):].reshape(n, RECORD_EDGE)
+        if K == 1:
+            A, V = live[0][1].A, live[0][1].vertices
+        else:
+            A = np.concatenate([z.A for _, z in live])
+            V = np.concatenate([z.vertices for _, z in live])
+        edges[:, 0:2] = A
+        edges[:, 2:4] = V
+        nxt = np.arange(1, n + 1)                           # W_i = V_{i+1} within a zone
+        first = np.asarray(rows[0::RECORD_ZONE], dtype=np.intp)
+        cnt = np.asarray(rows[1::RECORD_ZONE], dtype=np.intp)
+        nxt[first + cnt - 1] = first
+        edges[:, 4:6] = V[nxt]
     rec.setflags(write=False)
     problem.__dict__["_record"] = rec                       # frozen dataclass: cache by hand
     return rec

@@ -67,6 +67,7 @@ plan (its curvature ``omega / v`` is kept, the turn rate limited by ``max_alpha`
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import time
 from collections.abc import Sequence
@@ -108,6 +109,25 @@ BACKENDS = NLP_BACKENDS + RTI_BACKENDS
 #: Short names accepted by :func:`make_backend`.
 ALIASES = {"sqpmethod": "sqpmethod-qrqp", "rti": "rti-daqp"}
 _TAPER = 0.5        # m: progress reward fades out over the last metre of the path
+_KERNELS: list = []
+
+
+def _kernels():
+    """:mod:`comet_opt.solvers.mpc_numba` when numba is installed (loaded once), else None:
+    the numpy code below is then the path, and the reference the kernels are tested
+    against."""
+    if not _KERNELS:
+        mod = None
+        if importlib.util.find_spec("numba") is not None:
+            try:
+                from . import mpc_numba
+
+                mpc_numba.warm_up()
+                mod = mpc_numba
+            except Exception:            # a broken numba install: numpy runs (same rows)
+                mod = None
+        _KERNELS.append(mod)
+    return _KERNELS[0]
 _CLIP_TOL = 1e-6    # a command changed by more than this is reported as clipped
 
 
@@ -322,7 +342,8 @@ def enforce_limits(v: float, omega: float, v_now: float, omega_now: float,
     """
     v_lo = max(v_min, -profile.max_v)
     dv, dw = profile.max_accel * dt, profile.max_alpha * dt
-    v_now = float(np.clip(v_now, v_lo - dv, profile.max_v + dv)) if math.isfinite(v_now) else 0.0
+    v_now = min(max(float(v_now), v_lo - dv), profile.max_v + dv) if math.isfinite(v_now) \
+        else 0.0
     omega_now = float(omega_now) if math.isfinite(omega_now) else 0.0
     v_in, w_in = float(v), float(omega)
     if not math.isfinite(v_in):
@@ -346,44 +367,48 @@ def reference_path(state: np.ndarray, goal: np.ndarray, deviation: DeviationResu
     tangent), ``|e|`` and ``vref`` (m/s).
     """
     N, dt = settings.N, settings.dt
-    c = np.asarray(state[:2], dtype=float)
+    cx, cy = float(state[0]), float(state[1])
     th, v0 = float(state[2]), max(float(state[3]), 0.0)
-    goal = np.asarray(goal, dtype=float)
+    gx, gy = float(goal[0]), float(goal[1])
     v_pref = profile.max_v if settings.preferred_speed is None else \
         min(settings.preferred_speed, profile.max_v)
     a_ref = 0.5 * profile.max_accel
     mode = "free" if deviation is None else deviation.mode
     REF = np.zeros((NREF, N))
     if mode == "infeasible" or (mode == "free" and
-                                float(np.hypot(*(goal - c))) <= settings.goal_tolerance):
+                                math.hypot(gx - cx, gy - cy) <= settings.goal_tolerance):
         t = dt * np.arange(1, N + 1)
         tt = np.minimum(t, v0 / a_ref)
         s = v0 * tt - 0.5 * a_ref * tt * tt
-        REF[0] = c[0] + s * math.cos(th)
-        REF[1] = c[1] + s * math.sin(th)
+        REF[0] = cx + s * math.cos(th)
+        REF[1] = cy + s * math.sin(th)
         REF[5] = np.maximum(0.0, v0 - a_ref * t)
         return REF
-    pts = [c]
+    pts = [(cx, cy)]
     if mode in ("avoid", "fallback") and deviation.phi is not None:
         d = None
         if deviation.target is not None:
-            d = np.asarray(deviation.target, dtype=float) - c
-            L1 = float(np.hypot(*d))
-            d = d / L1 if L1 > 1e-9 else None
+            dx, dy = float(deviation.target[0]) - cx, float(deviation.target[1]) - cy
+            L1 = math.hypot(dx, dy)
+            d = (dx / L1, dy / L1) if L1 > 1e-9 else None
         if d is None:  # no usable target: the deviated direction from the robot's heading
             L1 = 0.0
-            d = np.array([math.cos(th + deviation.phi), math.sin(th + deviation.phi)])
-        pts.append(c + max(L1, settings.deviation_length) * d)
-    pts.append(goal)
-    P = np.array(pts)
+            d = (math.cos(th + deviation.phi), math.sin(th + deviation.phi))
+        Ld = max(L1, settings.deviation_length)
+        pts.append((cx + Ld * d[0], cy + Ld * d[1]))
+    pts.append((gx, gy))
+    # the polyline without segments of 1e-9 m or less
+    kept = [pts[0]] + [q for p, q in zip(pts, pts[1:], strict=False)
+                       if math.hypot(q[0] - p[0], q[1] - p[1]) > 1e-9]
+    if len(kept) == 1:
+        REF[0], REF[1] = cx, cy
+        return REF
+    P = np.array(kept)
+    kernels = _kernels()
+    if kernels is not None:                   # compiled: the same profile (mpc_numba)
+        return kernels.reference_profile(P, v0, v_pref, a_ref, dt, N, _TAPER)
     seg = np.diff(P, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
-    keep = seg_len > 1e-9
-    if not keep.any():
-        REF[0], REF[1] = c[0], c[1]
-        return REF
-    P = np.vstack([P[:1], P[1:][keep]])
-    seg, seg_len = seg[keep], seg_len[keep]
     cum = np.concatenate([[0.0], np.cumsum(seg_len)])
     L = float(cum[-1])
     s_list, v_list = [], []
@@ -515,6 +540,7 @@ class MPCController:
         self._dummy = (tri.A, tri.b, tri.vertices, np.roll(tri.vertices, -1, axis=0))
         #: The last problem handed to the backend (for comparisons against other backends).
         self.last_problem: StageProblem | None = None
+        _kernels()                  # compiled step helpers loaded now, not on the first step
         self.reset()
 
     def reset(self) -> None:
@@ -543,7 +569,7 @@ class MPCController:
                 if not np.all(np.isfinite(vel)):
                     raise ValueError("zone_velocities: values must be finite")
                 if self.settings.formulation == "halfspace":
-                    return ZoneForecast.from_zones([z]), vel
+                    return z, vel                    # translating zones, current positions
                 return ZoneForecast.translating(z, vel, N, dt)
             f = ZoneForecast.from_zones(z)
         if f.n_zones == 0:
@@ -609,7 +635,7 @@ class MPCController:
             verts = np.concatenate([V, np.repeat(V[:, :, :1], nv - E, axis=2)], axis=2)
         return verts.reshape(N, 2 * nv * M).T.copy(), H_guess, chosen
 
-    def _translating_halfspaces(self, base: ZoneForecast, vel: np.ndarray, X_guess: np.ndarray,
+    def _translating_halfspaces(self, zones: list[Zone], vel: np.ndarray, X_guess: np.ndarray,
                                 allowed: int | None, x0: np.ndarray):
         """Half-space rows for zones that move rigidly with ``vel`` (eq. 13): the guess
         ``p_k`` is taken into zone ``j``'s frame at stage ``k`` (``p_k - v_j k dt``), the
@@ -619,6 +645,24 @@ class MPCController:
         can close the distance to within the horizon are left out: none of their rows could
         be active."""
         s, N, M = self.settings, self.settings.N, self.settings.max_zones
+        T = N * s.dt
+        reach = T * max(self.ocp.v_bounds[1], -self.ocp.v_bounds[0]) + s.zone_margin
+        kernels = _kernels()
+        if kernels is not None and M > 0:     # compiled: the same rows (mpc_numba)
+            live = [z for z in zones if z.has_interior]
+            counts = np.fromiter((z.A.shape[0] if z.has_interior else 0 for z in zones),
+                                 np.int64, len(zones))
+            A = np.concatenate([z.A for z in live]) if live else np.zeros((0, 2))
+            V = np.concatenate([z.vertices for z in live]) if live else np.zeros((0, 2))
+            cand = counts > 0
+            if allowed is not None and 0 <= allowed < cand.size:
+                cand[allowed] = False
+            zp, chosen = kernels.translating_rows(
+                np.ascontiguousarray(X_guess[1:, :2]), A, V, counts,
+                np.ascontiguousarray(vel, dtype=float), cand, np.ascontiguousarray(x0[:2]),
+                float(s.dt), float(s.zone_margin), float(reach), int(M))
+            return zp, None, chosen.tolist()
+        base = ZoneForecast.from_zones([zones])
         zp = np.zeros((N, M, 3))
         zp[..., 2] = -1.0
         cand = base.active[0].copy()
@@ -627,8 +671,6 @@ class MPCController:
         chosen: list[int] = []
         if M > 0 and cand.any():
             d0 = base.signed_distance(0, x0[None, :2])[0]      # a lower bound on distance
-            T = N * s.dt
-            reach = T * max(self.ocp.v_bounds[1], -self.ocp.v_bounds[0]) + s.zone_margin
             cand &= d0 <= reach + T * np.hypot(vel[:, 0], vel[:, 1]) + 1e-6
             idx = np.flatnonzero(cand)
             chosen = idx[np.argsort(d0[idx], kind="stable")][:M].tolist()
@@ -784,16 +826,21 @@ class MPCController:
         dev = obs.deviation
         mode = "free" if dev is None else dev.mode
         allowed = dev.zone if (dev is not None and mode == "fallback") else None
+        U_guess = np.zeros((N, NU))
         if self._U is not None:
-            U_guess = np.vstack([self._U[1:], np.zeros((1, NU))])
-        else:
-            U_guess = np.zeros((N, NU))
-        X_guess = np.vstack([x0[None], self._roll(x0, U_guess.T, copy=False)[0].T])
+            U_guess[:-1] = self._U[1:]                       # shifted previous plan
+        X_guess = np.empty((N + 1, NX))
+        X_guess[0] = x0
+        X_guess[1:] = self._roll(x0, U_guess.T, copy=False)[0].T
         REF = reference_path(state, obs.goal, dev, s, prof)
         forecast = self._forecast(obs)
         ZP, H_guess, chosen = self._zone_parameters(forecast, X_guess, allowed, x0)
         PP, people = self._people_parameters(obs, X_guess, x0, REF)
-        S_guess = None if self._S is None else np.vstack([self._S[1:], self._S[-1:]])
+        S_guess = None
+        if self._S is not None:
+            S_guess = np.empty_like(self._S)
+            S_guess[:-1] = self._S[1:]
+            S_guess[-1] = self._S[-1]
         U_lin = self._standstill_kick(U_guess, X_guess, REF)
         problem = StageProblem(x0, REF, ZP, X_guess, U_lin, H_guess, PP, S_guess)
         self.last_problem = problem
@@ -808,10 +855,10 @@ class MPCController:
             self._X, self._U = sol.X, sol.U
             S = np.zeros((N, NS)) if sol.S is None else np.maximum(np.asarray(sol.S), 0.0)
             self._S = S
-            zs, ps = float(S[:, 0].max()), float(S[:, 1].max())
-            over_tol = np.nonzero(S.max(axis=1) > s.slack_tolerance)[0]
-            if over_tol.size:
-                slack_stage = int(over_tol[0]) + 1
+            Smax = S.max(axis=0)
+            zs, ps = float(Smax[0]), float(Smax[1])
+            if max(zs, ps) > s.slack_tolerance:
+                slack_stage = int(np.argmax(S.max(axis=1) > s.slack_tolerance)) + 1
                 status = "relaxed"
                 msg = (f"constraint could not be met: zone slack {zs:.3f} m, person slack "
                        f"{ps:.3f} m (first at stage {slack_stage}); {sol.message}")
@@ -827,9 +874,10 @@ class MPCController:
                 self._U = np.vstack([self._U[1:], np.zeros((1, NU))])
         v_cmd, w_cmd, clipped = enforce_limits(v_cmd, w_cmd, float(state[3]), float(state[4]),
                                                prof, dt, v_lo)
+        v0, w0 = float(x0[3]), float(x0[4])
         self._u_prev = np.array([
-            min(max((v_cmd - x0[3]) / dt, -prof.max_accel), prof.max_accel),
-            min(max((w_cmd - x0[4]) / dt, -prof.max_alpha), prof.max_alpha)])
+            min(max((v_cmd - v0) / dt, -prof.max_accel), prof.max_accel),
+            min(max((w_cmd - w0) / dt, -prof.max_alpha), prof.max_alpha)])
         extras = {"zones": chosen, "people": people, "backend_status": sol.status,
                   "slack_stage": slack_stage}
         return Command(v_cmd, w_cmd, traj, controls, status, self.backend_name,
