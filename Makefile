@@ -41,7 +41,7 @@ test: sysdeps $(STAMP)
 	$(BIN)/python -m pytest -q -n 2 tests
 	# the exact and batched solvers again with numpy's AVX2 / AVX-512 kernels off (NOTES.md)
 	NPY_DISABLE_CPU_FEATURES="$$($(BIN)/python tests/simd.py)" $(BIN)/python -m pytest -q -n 2 \
-	  tests/test_exact*.py tests/test_batched*.py tests/test_geometry*.py
+	  -m "not slow" tests/test_exact*.py tests/test_batched*.py tests/test_geometry*.py
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done

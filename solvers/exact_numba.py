@@ -42,9 +42,9 @@ import numpy as np
 
 from comet_opt.core.problem import TOL_REL, TOL_ULP
 
-__all__ = ["cache_dir", "warm_up", "solve_record", "record_solver", "solve_records",
-           "pack_records", "tolerance_of",
-           "max_threads", "FREE", "AVOID", "FALLBACK", "INFEASIBLE"]
+__all__ = ["cache_dir", "choose_cache_dir", "warm_up", "solve_record", "record_solver",
+           "solve_records", "pack_records", "tolerance_of", "max_threads", "FREE", "AVOID",
+           "FALLBACK", "INFEASIBLE"]
 
 FREE, AVOID, FALLBACK, INFEASIBLE = 0, 1, 2, 3
 _TWO_PI = 2.0 * math.pi
@@ -62,30 +62,37 @@ def _writable(path: Path) -> bool:
         return False
 
 
-def cache_dir() -> str | None:
-    """Where the compiled kernels are cached; sets numba's ``NUMBA_CACHE_DIR`` when needed.
+def choose_cache_dir(module_dir: Path, environ=os.environ) -> str | None:
+    """Where numba should cache, or None when its own choice works.
 
-    Numba caches beside this module (``__pycache__``) or, when that is read-only (a system
-    site-packages), in the user's cache directory. When neither is writable and
-    ``NUMBA_CACHE_DIR`` is unset, a per-user directory under the temporary directory is used
-    so that ``cache=True`` never fails. Returns the directory set, or None when numba's own
-    choice stands. Must run before numba compiles or loads the kernels.
+    Numba caches beside the module (``__pycache__``) or, when that is read-only (a system
+    site-packages, an installed wheel), in the user's cache directory. When neither is writable
+    and ``NUMBA_CACHE_DIR`` is unset, a per-user directory under the temporary directory is
+    returned, so that ``cache=True`` never fails.
     """
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return os.environ["NUMBA_CACHE_DIR"]
-    if _writable(Path(__file__).resolve().parent / "__pycache__"):
+    if environ.get("NUMBA_CACHE_DIR"):
+        return environ["NUMBA_CACHE_DIR"]
+    if _writable(module_dir / "__pycache__"):
         return None
-    user = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "numba"
-    if _writable(user):
+    home = environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    if _writable(Path(home) / "numba"):
         return None
     uid = os.getuid() if hasattr(os, "getuid") else "user"
     tmp = Path(tempfile.gettempdir()) / f"comet-opt-numba-{uid}"
     tmp.mkdir(parents=True, exist_ok=True)
-    from numba.core import config
-
-    config.CACHE_DIR = str(tmp)
-    os.environ["NUMBA_CACHE_DIR"] = str(tmp)
     return str(tmp)
+
+
+def cache_dir() -> str | None:
+    """Settle numba's cache directory for this module (:func:`choose_cache_dir`), setting
+    ``NUMBA_CACHE_DIR`` when a fallback is needed; must run before numba loads the kernels."""
+    chosen = choose_cache_dir(Path(__file__).resolve().parent)
+    if chosen is not None and not os.environ.get("NUMBA_CACHE_DIR"):
+        from numba.core import config
+
+        config.CACHE_DIR = chosen
+        os.environ["NUMBA_CACHE_DIR"] = chosen
+    return chosen
 
 
 _CACHE_DIR = cache_dir()
