@@ -23,8 +23,9 @@ both modes), the realistic mix of issue 15. Rows (us per solve: median and p90):
   problem's record built in the timing, in Python); ``batched-kernel-Nt`` the kernel alone on
   a packed batch. Problems per second; ``vs scalar`` against ``exact`` in a loop (one core).
 
-The exact, exact-cold, exact-numpy and daqp-qp rows are timed interleaved, problem by problem,
-so that load swings on a shared machine hit all of them alike.
+The exact, exact-cold, exact-numpy and daqp-qp rows are timed in turns (each repeat runs every
+solver over all problems, the order rotating), so that load swings on a shared machine hit all
+of them alike.
 
 ``--agreement N`` solves N random problems (crowds, random polygons, far coordinates, both
 modes) with the kernel, the batched path and the numpy reference and counts disagreements
@@ -131,13 +132,17 @@ def time_each(fn, items, repeats):
 
 
 def time_interleaved(fns, items, repeats):
-    """``{name: us per call}`` with the solvers timed one after the other on each item, so
-    that a load swing on a shared machine hits every solver alike."""
+    """``{name: us per call}``: each repeat runs every solver over all items in turn (the order
+    rotating between repeats), so that a load swing on a shared machine hits every solver
+    alike while each loop runs in its own steady state (no solver evicts another's caches
+    between two calls)."""
     ts = {name: [] for name in fns}
-    for _ in range(repeats):
-        for x in items:
-            for name, (fn, arg) in fns.items():
-                a = arg(x)
+    names = list(fns)
+    for rep in range(repeats):
+        for name in names[rep % len(names):] + names[:rep % len(names)]:
+            fn, arg = fns[name]
+            args = [arg(x) for x in items]
+            for a in args:
                 t = time.perf_counter()
                 fn(a)
                 ts[name].append(time.perf_counter() - t)
