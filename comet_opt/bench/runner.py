@@ -402,7 +402,10 @@ def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
         finished = died = False
         try:
             while True:
-                if not parent.poll(hard_timeout):
+                # the limit is for a measurement (from its "start"); a child starting up (a fork
+                # of a large process under load can take a second) gets a generous allowance
+                if not parent.poll(hard_timeout if current is not None else
+                                   max(hard_timeout, 30.0)):
                     break                                   # the current measurement hangs
                 try:
                     msg = parent.recv()
