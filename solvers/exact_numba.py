@@ -644,7 +644,8 @@ def max_threads() -> int:
 
 
 def warm_up() -> float:
-    """Load (or, the first time on a machine, compile) every kernel; returns seconds taken."""
+    """Load (or, the first time on a machine, compile) the kernels of the control path (one
+    problem, batches on the calling thread, packing); returns seconds taken."""
     import time
 
     t0 = time.perf_counter()
@@ -660,8 +661,8 @@ def warm_up() -> float:
     offsets = np.array([0, rec.size, 2 * rec.size])
     out = (np.empty(2, np.int64), np.empty(2), np.empty(2, np.int64), np.empty(2))
     _solve_range(buf, offsets, 0, 2, *out)
-    # load the parallel kernel without starting its threads (fork safety of the parent)
-    _solve_records.compile(tuple(numba.typeof(a) for a in (buf, offsets, offsets, *out)))
+    # the parallel kernel loads on the first batch that uses threads: loading it starts the
+    # threading layer's workers, and a process with threads pays for them in every malloc
     packed = np.empty(rec.size)
     pack_records(np.array([rec[:11]]), np.array([0, 1]), np.array([rec[11:15]]),
                  np.array([0, 4]), edges, np.array([0, rec.size]), packed)
