@@ -9,26 +9,37 @@ forward speed ``v = twist.linear.x`` (m/s) and the yaw rate ``omega = twist.angu
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion, Twist, TwistStamped
+from geometry_msgs.msg import (
+    Point,
+    Pose,
+    PoseArray,
+    PoseStamped,
+    Quaternion,
+    Twist,
+    TwistStamped,
+    Vector3,
+)
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from comet_opt.core.problem import wrap_angle
+from comet_opt.markers import LEVEL_COLOURS, MarkerSpec, marker_messages, ros_time
+from comet_opt.markers import scene_markers as build_scene_markers
 
 __all__ = [
     "OdometryState", "time_to_seconds", "seconds_to_time", "yaw_from_quaternion",
     "quaternion_from_yaw", "odometry_to_state", "state_to_odometry", "goal_from_pose",
     "positions_from_pose_array", "pose_array_from_positions", "make_twist", "twist_values",
-    "LEVEL_COLOURS", "scene_markers", "status_array", "image_to_array", "depth_to_metres",
-    "intrinsics_from_camera_info",
+    "LEVEL_COLOURS", "marker_array", "scene_markers", "status_array", "image_to_array",
+    "depth_to_metres", "intrinsics_from_camera_info",
 ]
 
 
@@ -40,10 +51,7 @@ def time_to_seconds(stamp: Time) -> float:
 
 def seconds_to_time(t: float) -> Time:
     """Seconds (>= 0) to ``builtin_interfaces/Time``; rounds to the nanosecond."""
-    ns = int(round(float(t) * 1e9))
-    if ns < 0:
-        raise ValueError(f"t: time must be >= 0, got {t!r}")
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return Time(**ros_time(t))
 
 
 # -- orientation -------------------------------------------------------------------------------
@@ -197,87 +205,37 @@ def twist_values(msg: Twist | TwistStamped) -> tuple[float, float]:
 
 
 # -- visualisation -----------------------------------------------------------------------------
-#: RGBA per cohesion level (SPEC §3): low green (passable), medium amber, high red;
-#: ``None`` (an individual) grey.
-LEVEL_COLOURS: Mapping[str | None, tuple[float, float, float, float]] = {
-    "low": (0.1, 0.8, 0.2, 0.9),
-    "medium": (1.0, 0.65, 0.0, 0.9),
-    "high": (0.9, 0.1, 0.1, 0.9),
-    None: (0.6, 0.6, 0.6, 0.9),
-}
-_TRAJECTORY_COLOUR = (0.1, 0.4, 1.0, 1.0)
-
-
-def _colour(rgba: Sequence[float]) -> ColorRGBA:
-    return ColorRGBA(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
-
-
-def _marker(ns: str, mid: int, kind: int, frame_id: str, stamp: Time, scale: float,
-            rgba: Sequence[float], points: Iterable[Sequence[float]] = (),
-            lifetime: float = 0.0) -> Marker:
-    m = Marker()
-    m.header.frame_id = frame_id
-    m.header.stamp = stamp
-    m.ns = ns
-    m.id = mid
-    m.type = kind
-    m.action = Marker.ADD
-    m.pose.orientation.w = 1.0
-    m.scale.x = m.scale.y = m.scale.z = float(scale)
-    m.color = _colour(rgba)
-    m.points = [Point(x=float(p[0]), y=float(p[1]), z=0.05) for p in points]
-    ns_life = int(round(lifetime * 1e9))
-    m.lifetime = Duration(sec=ns_life // 1_000_000_000, nanosec=ns_life % 1_000_000_000)
-    return m
+def marker_array(specs: Sequence[MarkerSpec], frame_id: str, stamp: float,
+                 lifetime: float = 0.5) -> MarkerArray:
+    """The markers of :func:`comet_opt.markers.marker_messages` (the one builder and field
+    mapping the MCAP recorder uses too) as an rclpy ``visualization_msgs/MarkerArray``."""
+    out = MarkerArray()
+    for f in marker_messages(specs, frame_id, stamp, lifetime):
+        m = Marker()
+        m.header.frame_id = f["header"]["frame_id"]
+        m.header.stamp = Time(**f["header"]["stamp"])
+        m.action = f["action"]
+        if f["action"] == Marker.ADD:
+            m.ns, m.id, m.type = f["ns"], f["id"], f["type"]
+            m.pose.orientation.w = 1.0
+            m.scale = Vector3(**f["scale"])
+            m.color = ColorRGBA(**f["color"])
+            m.lifetime = Duration(**f["lifetime"])
+            m.points = [Point(**p) for p in f["points"]]
+        out.markers.append(m)
+    return out
 
 
 def scene_markers(scene, trajectory: np.ndarray | None, frame_id: str, stamp: float,
-                  lifetime: float = 0.5) -> MarkerArray:
-    """RViz markers for one planning step.
+                  lifetime: float = 0.5, method: str = "comet") -> MarkerArray:
+    """RViz markers for one planning step: :func:`comet_opt.markers.scene_markers` (groups by
+    cohesion level, zones, the chosen deviation, the path) as a ``MarkerArray``.
 
-    Parameters
-    ----------
-    scene : comet_opt.method.scene.ScenePlan or None
-        Groups (``ns="groups"``: the members as spheres, coloured by cohesion level), their
-        freezing zones (``ns="pfz"``: closed line strips in the level's colour, the fallback
-        zone drawn thicker) and the CoMet target (``ns="target"``).
-    trajectory : ndarray (k, 2) or None
-        The planned or predicted path (``ns="trajectory"``, blue).
-    frame_id, stamp
-        The world frame (odom) and time (s).
-    lifetime : float
-        Seconds before RViz drops a marker that is not refreshed.
-
-    The first marker is a ``DELETEALL`` so that groups that disappeared are removed.
+    ``scene`` is the :class:`~comet_opt.method.scene.ScenePlan` the planner acted on (or
+    None); the first marker is a ``DELETEALL`` so that groups that disappeared are removed.
     """
-    t = seconds_to_time(stamp)
-    out = MarkerArray()
-    clear = Marker()
-    clear.header.frame_id = frame_id
-    clear.header.stamp = t
-    clear.action = Marker.DELETEALL
-    out.markers.append(clear)
-    if scene is not None:
-        zone_level: dict[int, str | None] = {}
-        for k, rep in enumerate(scene.reports):
-            level = None if rep.cohesion is None else rep.cohesion.level
-            out.markers.append(_marker("groups", k, Marker.SPHERE_LIST, frame_id, t, 0.3,
-                                       LEVEL_COLOURS[level], rep.group.positions, lifetime))
-            if rep.zone_index is not None:
-                zone_level[rep.zone_index] = level
-        fallback = scene.comet.zone if scene.comet.mode == "fallback" else None
-        for k, zone in enumerate(scene.zones):
-            ring = np.vstack([zone.vertices, zone.vertices[:1]])
-            width = 0.08 if k == fallback else 0.03
-            out.markers.append(_marker("pfz", k, Marker.LINE_STRIP, frame_id, t, width,
-                                       LEVEL_COLOURS[zone_level.get(k)], ring, lifetime))
-        if scene.comet.target is not None:
-            out.markers.append(_marker("target", 0, Marker.SPHERE_LIST, frame_id, t, 0.15,
-                                       _TRAJECTORY_COLOUR, [scene.comet.target], lifetime))
-    if trajectory is not None and len(trajectory) >= 2:
-        out.markers.append(_marker("trajectory", 0, Marker.LINE_STRIP, frame_id, t, 0.04,
-                                   _TRAJECTORY_COLOUR, np.asarray(trajectory)[:, :2], lifetime))
-    return out
+    return marker_array(build_scene_markers(scene, trajectory, method), frame_id, stamp,
+                        lifetime)
 
 
 # -- status ------------------------------------------------------------------------------------

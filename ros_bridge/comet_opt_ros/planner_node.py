@@ -25,7 +25,6 @@ Stop commands (cases 1, 3, 5's exception and shutdown) are exactly zero (``docs/
 
 from __future__ import annotations
 
-import math
 import signal
 import sys
 import time
@@ -50,6 +49,7 @@ from std_msgs.msg import Bool
 from visualization_msgs.msg import MarkerArray
 
 from comet_opt.core.types import Person, RobotState
+from comet_opt.markers import command_arc
 
 from .conversions import (
     goal_from_pose,
@@ -101,15 +101,8 @@ def build_planner(settings: PlannerNodeSettings):
         raise SettingsError(f"planner: {exc}") from None
 
 
-def predict_path(x: float, y: float, heading: float, v: float, omega: float,
-                 horizon: float = 2.0, dt: float = 0.1) -> np.ndarray:
-    """The arc a unicycle follows under a constant ``(v, omega)`` (for RViz), ``(k, 2)``."""
-    t = np.arange(0.0, horizon + 1e-9, dt)
-    if abs(omega) < 1e-9:
-        return np.stack([x + v * t * math.cos(heading), y + v * t * math.sin(heading)], axis=1)
-    th = heading + omega * t
-    return np.stack([x + v / omega * (np.sin(th) - math.sin(heading)),
-                     y - v / omega * (np.cos(th) - math.cos(heading))], axis=1)
+#: The arc of a constant command (for RViz); the builder's, kept under its old name.
+predict_path = command_arc
 
 
 class CometPlannerNode(Node):
@@ -340,7 +333,8 @@ class CometPlannerNode(Node):
         markers and command agree; None for planners without a deviation layer)."""
         scene = getattr(self.planner, "scene", None)
         path = predict_path(robot.position[0], robot.position[1], robot.heading, v, omega)
-        self._marker_pub.publish(scene_markers(scene, path, self.settings.frame_id, now))
+        self._marker_pub.publish(scene_markers(scene, path, self.settings.frame_id, now,
+                                               method=getattr(self.planner, "method", "comet")))
 
     def stop_robot(self, reason: str = "shutdown", timeout: float = 0.5) -> None:
         """Publish a zero command and wait (up to ``timeout`` s) until subscribers have it."""
