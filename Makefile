@@ -2,7 +2,7 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml
+EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml,mcap
 STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml ros_bridge/setup.py 2>/dev/null | cksum | cut -d' ' -f1)
 
 .PHONY: run test lint venv bench clean sysdeps

@@ -68,6 +68,13 @@ def add_arguments(parser) -> None:
                         help="also write an animation (GIF) of one trial per planner")
     parser.add_argument("--no-figures", action="store_true", help="skip the figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    # -- MCAP recordings (issue 14; comet_opt.evaluation.recording) --
+    parser.add_argument("--mcap", action="store_true",
+                        help="also write the figure trial of each planner as an MCAP recording "
+                             "with ROS 2 schemas (OUT/figure_PLANNER.mcap; ros2 bag play, "
+                             "Foxglove)")
+    parser.add_argument("--mcap-all", action="store_true",
+                        help="write every trial as an MCAP recording (OUT/mcap/)")
 
 
 def _settings(args) -> dict:
@@ -138,6 +145,18 @@ def run(args) -> int:
     config = EvalConfig(robot=args.robot, options=options,
                         data_dir=data_dir, sequence=args.sequence, plugins=tuple(args.plugin))
     out = Path(args.out)
+    # -- MCAP recordings: checked before anything is computed --
+    if args.mcap or args.mcap_all:
+        from comet_opt.evaluation.recording import require_mcap
+
+        try:
+            require_mcap("--mcap-all" if args.mcap_all else "--mcap")
+        except ImportError as exc:
+            raise UsageError(str(exc)) from None
+        if args.mcap_all:
+            import dataclasses
+
+            config = dataclasses.replace(config, record_dir=str(out / "mcap"))
     out.mkdir(parents=True, exist_ok=True)
     specs = sweep_specs(s["scenario"], s["peds"], s["planners"], s["trials"], args.seed)
 
@@ -177,6 +196,16 @@ def run(args) -> int:
                              config) for p in s["planners"]]
         figures.append(write_animation(trs, out / "replay.gif").name)
     timing["figures_s"] = time.perf_counter() - t_fig
+    # -- MCAP recordings of the figure trial, one per planner --
+    recordings: list[Path] = []
+    if args.mcap:
+        from comet_opt.evaluation.recording import StepRecorder
+
+        for p in s["planners"]:
+            recorder = StepRecorder()
+            tr = simulate_spec(TrialSpec(pic_spec.scenario, pic_spec.peds, p, pic_spec.seed),
+                               config, record=recorder)
+            recordings.append(recorder.write(tr, out / f"figure_{p}.mcap"))
     command = "comet-opt simulate " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
         if len(sys.argv) > 1 and sys.argv[1] == "simulate" else ""
     notes = (f"Robot profile `{args.robot}`, control period {config.dt} s, CoMet/Frozone "
@@ -192,4 +221,8 @@ def run(args) -> int:
           f"{timing['figures_s']:.1f} s")
     print(f"csv: {csv_path}")
     print(f"report: {report}")
+    if recordings:
+        print(f"mcap: {', '.join(str(r) for r in recordings)}")
+    if args.mcap_all:
+        print(f"mcap: {len(rows)} recordings in {out / 'mcap'}")
     return 0

@@ -23,7 +23,7 @@ from comet_opt.core.params import CometParams
 from .metrics import METRIC_COLUMNS, trial_metrics
 
 __all__ = ["EvalConfig", "TrialSpec", "sweep_specs", "run_trial_spec", "run_sweep",
-           "CSV_COLUMNS", "SIM_PARAMS"]
+           "CSV_COLUMNS", "SIM_PARAMS", "recording_name"]
 
 #: CometParams used by the simulations **[choice, SPEC §4 allows other values with results]**:
 #: ``t_h = 3 s`` (with the TurtleBot 2's 0.7 m/s the circle ``p(phi)`` is 2.1 m; at 1 s it is
@@ -56,6 +56,9 @@ class EvalConfig:
         Replay sequence.
     plugins : tuple of str
         Modules imported in each worker before running (they register planners).
+    record_dir : str or None
+        When set, each trial is also written as an MCAP recording into this directory, by the
+        worker that runs it (:mod:`comet_opt.evaluation.recording`; ``simulate --mcap-all``).
     """
 
     robot: str = "turtlebot2"
@@ -65,6 +68,7 @@ class EvalConfig:
     data_dir: str | None = None
     sequence: str = "eth"
     plugins: tuple[str, ...] = ()
+    record_dir: str | None = None
 
     def comet_params(self) -> CometParams:
         return CometParams.from_mapping(self.params)
@@ -108,8 +112,14 @@ def build_scenario(spec: TrialSpec, config: EvalConfig):
                          config.data_dir, config.sequence)
 
 
-def simulate_spec(spec: TrialSpec, config: EvalConfig):
-    """Run one trial and return its :class:`~comet_opt.simulation.Trajectory`."""
+def recording_name(spec: TrialSpec) -> str:
+    """The file name of a trial's MCAP recording."""
+    return f"{spec.scenario}_{spec.peds}_{spec.planner}_{spec.seed}.mcap"
+
+
+def simulate_spec(spec: TrialSpec, config: EvalConfig, record=None):
+    """Run one trial and return its :class:`~comet_opt.simulation.Trajectory` (``record``: the
+    simulator's per-step hook, e.g. a :class:`~comet_opt.evaluation.recording.StepRecorder`)."""
     from comet_opt.planners import PlannerContext, make_planner
     from comet_opt.simulation.simulator import SimConfig, run_trial
 
@@ -119,7 +129,7 @@ def simulate_spec(spec: TrialSpec, config: EvalConfig):
                          options=dict(config.options.get(spec.planner, {})))
     planner = make_planner(spec.planner, ctx)
     return run_trial(build_scenario(spec, config), planner, limits, SimConfig(dt=config.dt),
-                     spec.planner)
+                     spec.planner, record=record)
 
 
 def run_trial_spec(spec: TrialSpec, config: EvalConfig) -> dict[str, Any]:
@@ -127,7 +137,14 @@ def run_trial_spec(spec: TrialSpec, config: EvalConfig) -> dict[str, Any]:
 
     The row holds no timing, so the same spec always gives the same row.
     """
-    tr = simulate_spec(spec, config)
+    recorder = None
+    if config.record_dir is not None:
+        from .recording import StepRecorder
+
+        recorder = StepRecorder()
+    tr = simulate_spec(spec, config, record=recorder)
+    if recorder is not None:
+        recorder.write(tr, os.path.join(config.record_dir, recording_name(spec)))
     row: dict[str, Any] = asdict(spec)
     row.update(trial_metrics(tr, config.comet_params().static_speed))
     row["crowd_people"] = int(tr.people_ids.size)      # replay: distinct people in the window

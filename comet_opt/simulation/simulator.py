@@ -10,6 +10,7 @@ metrics (SPEC §7) is recorded in a :class:`Trajectory`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,11 +133,16 @@ def _apply_limits(cmd: Command, v: float, w: float, limits: RobotProfile, dt: fl
 
 
 def run_trial(scenario: Scenario, planner: Planner, limits: RobotProfile,
-              config: SimConfig | None = None, planner_name: str = "") -> Trajectory:
+              config: SimConfig | None = None, planner_name: str = "",
+              record: Callable[[int, Observation, Command, Planner], None] | None = None
+              ) -> Trajectory:
     """Run ``planner`` on ``scenario`` until the goal or the time limit.
 
     Observations carry the people within ``sensor_range`` (present ones only), the scenario's
-    groups and walls. The returned trajectory has one more sample than commands.
+    groups and walls. The returned trajectory has one more sample than commands. ``record``,
+    when given, is called after each planner step as ``record(step, observation, command,
+    planner)`` (a recording keeps what it needs, e.g. ``planner.scene``; the trajectory itself
+    carries nothing extra).
     """
     cfg = SimConfig() if config is None else config
     dt = cfg.dt
@@ -162,6 +168,8 @@ def run_trial(scenario: Scenario, planner: Planner, limits: RobotProfile,
         obs = Observation(k * dt, x[:2], float(x[2]), float(x[3]), float(x[4]), goal, people,
                           groups, scenario.walls, dt)
         cmd = planner.step(obs)
+        if record is not None:
+            record(k, obs, cmd, planner)
         a, alpha = _apply_limits(cmd, float(x[3]), float(x[4]), limits, dt)
         x = np.asarray(model.step(x, [a, alpha]), float)
         x[3] = float(np.clip(x[3], 0.0, limits.max_v))
