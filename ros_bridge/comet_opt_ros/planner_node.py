@@ -7,26 +7,41 @@ Subscribes
     ``emergency_stop`` (std_msgs/Bool, latching).
 Publishes
     the command on ``cmd_topic`` as Twist or TwistStamped at ``rate`` Hz while a goal is
-    active, ``comet/markers`` (visualization_msgs/MarkerArray: groups coloured by cohesion
-    level, PFZs, CoMet target, predicted path) and ``diagnostics``
-    (diagnostic_msgs/DiagnosticArray: state, mode, planner, solver, solve time, why stopped).
+    active, ``comet/markers`` (visualization_msgs/MarkerArray from :mod:`comet_opt.markers`:
+    groups coloured by cohesion level, zones, the chosen deviation, predicted path) and
+    ``diagnostics`` (diagnostic_msgs/DiagnosticArray: state, mode, planner, solver, solve
+    time, people kept and dropped, deadline overruns, why stopped).
 
-Each control step (the ``rate`` timer, or each odometry message with ``trigger: odometry``):
+Each command tick (the ``rate`` timer, or the first odometry message of a period with
+``trigger: odometry``):
 
 1. emergency stop latched -> zero;
 2. no active goal -> one zero on becoming idle, then silence (teleop may drive);
 3. the watchdog finds odometry or people older than their timeouts -> zero, and says why;
 4. goal within ``goal_tolerance`` -> brake within the limits, then idle;
-5. otherwise the planner's command (``comet_opt.planners``: DWA+CoMet or MPC+CoMet), through
-   :func:`comet_opt_ros.safety.limit_command`; a planner exception -> zero and the reason.
+5. otherwise a plan is requested from the planning thread: the planner's command
+   (``comet_opt.planners``: DWA+CoMet or MPC+CoMet) goes out through
+   :func:`comet_opt_ros.safety.limit_command` as soon as it is computed; a planner exception
+   -> zero and the reason.
 
-Stop commands (cases 1, 3, 5's exception and shutdown) are exactly zero (``docs/ros.md``).
+**Never blocks** (``docs/ros.md``): the e-stop, the watchdog and the tick run in their own
+callback group, people in another, planning in a third, on a multi-threaded executor, so
+planning never delays a stop. A people message costs O(n) numpy work on its serialized bytes
+and is then bounded to ``max_people`` within ``people_range`` (:func:`bound_detections`, with
+a diagnostic). **Deadline**: if the plan requested at one tick is not there at the next, that
+tick publishes the braking command (toward zero within the limits) and the late plan is
+discarded. Between ticks a watchdog check (:data:`WATCH_RATE`) stops the robot as soon as data
+go stale. SIGINT/SIGTERM always end the node within about 1.5 s.
+
+Stop commands (cases 1, 3, 5's exception and shutdown) are exactly zero.
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Mapping, Sequence
@@ -38,9 +53,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -55,16 +71,18 @@ from .conversions import (
     goal_from_pose,
     make_twist,
     odometry_to_state,
-    positions_from_pose_array,
+    pose_array_from_cdr,
     scene_markers,
     status_array,
-    time_to_seconds,
 )
 from .safety import EmergencyStopLatch, Watchdog, limit_command
 from .settings import NODE_NAME, PlannerNodeSettings, SettingsError, declared_defaults
-from .tracking import PoseArrayTracker
+from .tracking import BoundedDetections, PoseArrayTracker, bound_detections
 
-__all__ = ["CometPlannerNode", "build_planner", "predict_path", "main"]
+__all__ = ["CometPlannerNode", "build_planner", "predict_path", "main", "WATCH_RATE"]
+
+#: Rate (Hz) of the watchdog check between command ticks (when the command rate is lower).
+WATCH_RATE = 50.0
 
 
 def build_planner(settings: PlannerNodeSettings):
@@ -106,7 +124,15 @@ predict_path = command_arc
 
 
 class CometPlannerNode(Node):
-    """The ``comet_planner`` node (module docstring). Raises SettingsError on bad parameters."""
+    """The ``comet_planner`` node (module docstring). Raises SettingsError on bad parameters.
+
+    Callbacks run in three groups of their own (plus rclpy's default group, which holds the
+    ``/clock`` subscription of ``use_sim_time``): ``safety_group`` (odometry, goal, e-stop, the
+    command tick, the watchdog check), ``perception_group`` (people) and ``planning_group``
+    (the planner step). :func:`main` spins them on a multi-threaded executor; a single-threaded
+    executor also works (the tests spin the node in-process beside fake robots), only without
+    the preemption.
+    """
 
     def __init__(self, *, context: Context | None = None,
                  parameter_overrides: Sequence[Parameter] | None = None,
@@ -126,53 +152,79 @@ class CometPlannerNode(Node):
                                   None if s.people_source == "none" else s.people_timeout)
         self._estop = EmergencyStopLatch()
         self._tracker = PoseArrayTracker(s.tracker)
+        # One lock for everything a command depends on and for publishing it: a driving
+        # command is published only while the e-stop is clear, a goal is active and its plan
+        # is the one the last tick asked for.
+        self._lock = threading.RLock()
         self._odom = None
         self._odom_rx: float | None = None
         self._odom_rx_wall: float | None = None
         self._goal: np.ndarray | None = None
-        self._people: list[Person] = []
-        self._groups = None                  # tracked groups (RGB-D pipeline), else unknown
-        self._people_rx: float | None = None
-        self._people_stamp = 0.0
+        #: (people, stamp, groups, receipt time): replaced whole by the perception callback
+        self._crowd: tuple[tuple[Person, ...], float, Any, float | None] = ((), 0.0, None, None)
+        self._bounded: BoundedDetections | None = None
         self._last_cmd = (0.0, 0.0)
         self._last_step = -1.0
         self._idle_announced = False
         self._reason = ""
+        self._stale_kind = ""
+        self._pending: int | None = None     # the tick whose plan is awaited
+        self._ticks = 0
+        self._overruns = 0
+        self._closed = False
         self.latencies: list[float] = []     # odometry receipt -> command publish (s, wall)
 
+        self.safety_group = MutuallyExclusiveCallbackGroup()
+        self.perception_group = MutuallyExclusiveCallbackGroup()
+        self.planning_group = MutuallyExclusiveCallbackGroup()
         cmd_type = TwistStamped if s.cmd_stamped else Twist
         self._cmd_pub = self.create_publisher(cmd_type, s.cmd_topic, 10)
         self._marker_pub = self.create_publisher(MarkerArray, s.topics["markers_topic"], 1)
         self._status_pub = self.create_publisher(DiagnosticArray, s.topics["status_topic"], 10)
         self.create_subscription(Odometry, s.topics["odom_topic"], self._on_odom,
-                                 qos_profile_sensor_data)
-        self.create_subscription(PoseStamped, s.topics["goal_topic"], self._on_goal, 10)
+                                 qos_profile_sensor_data, callback_group=self.safety_group)
+        self.create_subscription(PoseStamped, s.topics["goal_topic"], self._on_goal, 10,
+                                 callback_group=self.safety_group)
         # Reliable and volatile: compatible with reliable publishers of either durability.
         estop_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.VOLATILE)
-        self.create_subscription(Bool, s.topics["estop_topic"], self._on_estop, estop_qos)
+        self.create_subscription(Bool, s.topics["estop_topic"], self._on_estop, estop_qos,
+                                 callback_group=self.safety_group)
         if s.people_source == "pose_array":
-            self.create_subscription(PoseArray, s.topics["people_topic"], self._on_people, 10)
+            # raw bytes: parsed with numpy, never one Python object per pose
+            self.create_subscription(PoseArray, s.topics["people_topic"], self._on_people, 10,
+                                     callback_group=self.perception_group, raw=True)
         elif s.people_source == "rgbd":
             from .rgbd import RGBDPeople
 
-            self._rgbd = RGBDPeople(self, s.topics, self._set_people)
-        self._timer = self.create_timer(s.period, self._on_timer)
+            self._rgbd = RGBDPeople(self, s.topics, self._set_people,
+                                    callback_group=self.perception_group)
+        self._plan_trigger = self.create_guard_condition(self._on_plan,
+                                                         callback_group=self.planning_group)
+        self._timer = self.create_timer(s.period, self._on_timer,
+                                        callback_group=self.safety_group)
+        # Watchdog check between ticks (at least 50 Hz), so stale data stop the robot within
+        # its timeout plus 20 ms, not plus a whole command period.
+        if s.rate < WATCH_RATE:
+            self.create_timer(1.0 / WATCH_RATE, self._on_watch,
+                              callback_group=self.safety_group)
         self.get_logger().info(
             f"{s.planner} on {s.profile.name}: {s.cmd_topic} "
             f"({'TwistStamped' if s.cmd_stamped else 'Twist'}) at {s.rate:g} Hz, "
-            f"|v| <= {s.limits.max_v:g} m/s, |omega| <= {s.limits.max_omega:g} rad/s")
+            f"|v| <= {s.limits.max_v:g} m/s, |omega| <= {s.limits.max_omega:g} rad/s, "
+            f"at most {s.max_people} people within {s.people_range:g} m")
 
-    # -- inputs ---------------------------------------------------------------------------
+    # -- inputs (safety and perception groups) --------------------------------------------
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_odom(self, msg: Odometry) -> None:
         try:
-            self._odom = odometry_to_state(msg)
+            odom = odometry_to_state(msg)
         except ValueError as exc:
             self.get_logger().warning(f"odometry ignored: {exc}", throttle_duration_sec=2.0)
             return
+        self._odom = odom
         self._odom_rx = self._now()
         self._odom_rx_wall = time.perf_counter()
         # one command per period slot, from the first odometry message in the slot
@@ -188,52 +240,67 @@ class CometPlannerNode(Node):
                                     f"{self.settings.frame_id!r} (no tf2 in this node)")
             return
         try:
-            self._goal = goal_from_pose(msg)
+            goal = goal_from_pose(msg)
         except ValueError as exc:
             self.get_logger().error(f"goal_pose ignored: {exc}")
             return
-        self._idle_announced = False
-        self.get_logger().info(f"new goal ({self._goal[0]:.2f}, {self._goal[1]:.2f})")
+        with self._lock:
+            self._goal = goal
+            self._idle_announced = False
+        self.get_logger().info(f"new goal ({goal[0]:.2f}, {goal[1]:.2f})")
 
     def _on_estop(self, msg: Bool) -> None:
-        if self._estop.update(msg.data):
+        with self._lock:
+            changed = self._estop.update(msg.data)
+            if changed and self._estop.latched:
+                self._publish_stop("emergency stop latched")
+        if changed:
             if self._estop.latched:
                 self.get_logger().warning("emergency stop latched")
-                self._publish_stop("emergency stop latched")
             else:
                 self.get_logger().info("emergency stop cleared")
 
-    def _on_people(self, msg: PoseArray) -> None:
-        frame = msg.header.frame_id
-        if frame not in ("", self.settings.frame_id):
-            self.get_logger().error(f"people ignored: frame {frame!r} is not "
-                                    f"{self.settings.frame_id!r}", throttle_duration_sec=2.0)
+    def _on_people(self, data: bytes) -> None:
+        """A serialized PoseArray: bounded (tracking.bound_detections), then tracked."""
+        s = self.settings
+        try:
+            stamp, frame, positions = pose_array_from_cdr(data)
+        except ValueError as exc:
+            self.get_logger().warning(f"people ignored: {exc}", throttle_duration_sec=2.0)
             return
-        stamp = time_to_seconds(msg.header.stamp)
+        if frame not in ("", s.frame_id):
+            self.get_logger().error(f"people ignored: frame {frame!r} is not "
+                                    f"{s.frame_id!r}", throttle_duration_sec=2.0)
+            return
         now = self._now()
         if stamp == 0.0:
             stamp = now
+        odom = self._odom
+        bounded = bound_detections(positions, None if odom is None else odom.position,
+                                   s.people_range, s.max_people, s.tracker.merge_distance)
+        self._bounded = bounded
+        if bounded.over_cap or bounded.non_finite:
+            self.get_logger().warning(f"people: {bounded.summary()}",
+                                      throttle_duration_sec=5.0)
         try:
-            people = self._tracker.step(stamp, positions_from_pose_array(msg))
+            people = self._tracker.step(stamp, bounded.positions)
         except ValueError as exc:
             self.get_logger().warning(f"people tracker reset: {exc}")
             self._tracker.reset()
-            people = self._tracker.step(stamp, positions_from_pose_array(msg))
+            people = self._tracker.step(stamp, bounded.positions)
         self._set_people(people, stamp)
 
-    def _set_people(self, people: list[Person], stamp: float, groups=None) -> None:
-        self._people = people
-        self._groups = groups
-        self._people_stamp = stamp
-        self._people_rx = self._now()
+    def _set_people(self, people: Sequence[Person], stamp: float, groups=None) -> None:
+        self._crowd = (tuple(people), stamp, groups, self._now())
 
-    # -- control --------------------------------------------------------------------------
-    def _on_timer(self) -> None:
-        if self.settings.trigger == "timer" or \
-                self._now() - self._last_step > 1.5 * self.settings.period:
-            self.control_step()
+    @property
+    def _people(self) -> tuple[Person, ...]:
+        return self._crowd[0]
 
-    def _publish(self, v: float, omega: float) -> None:
+    # -- commands (callers hold the lock) -------------------------------------------------
+    def _publish(self, v: float, omega: float, final: bool = False) -> None:
+        if self._closed and not final:
+            return
         msg = make_twist(v, omega, self.settings.cmd_stamped, self._now(),
                          self.settings.cmd_frame_id)
         self._cmd_pub.publish(msg)
@@ -244,68 +311,122 @@ class CometPlannerNode(Node):
     def _publish_stop(self, reason: str) -> None:
         self._publish(0.0, 0.0)
         self._reason = reason
+        self._pending = None
 
     def _status(self, level: str, message: str, values: Mapping[str, Any]) -> None:
         if self._status_pub.get_subscription_count() == 0:
             return
+        b = self._bounded
         base = {"planner": self.settings.planner, "solver": self.settings.solver,
                 "profile": self.settings.profile.name, "v": self._last_cmd[0],
                 "omega": self._last_cmd[1], "people": len(self._people),
-                "estop": self._estop.latched}
+                "people_received": b.received if b else 0,
+                "people_dropped": b.summary() if b else "",
+                "overruns": self._overruns, "estop": self._estop.latched}
         base.update(values)
         self._status_pub.publish(status_array(self._now(), f"{NODE_NAME}: planner", level,
                                               message, base))
 
-    def _people_now(self, now: float) -> tuple[Person, ...]:
-        """People moved to ``now`` with their walking vectors (constant velocity)."""
-        dt = min(max(now - self._people_stamp, 0.0), self.settings.people_timeout)
-        return tuple(Person(p.id, p.position + p.velocity * dt, p.velocity, p.face, p.radius)
-                     for p in self._people)
+    def _stop_stale(self, kind: str, reason: str) -> None:
+        """Zero for stale data; the warning once per kind of staleness (and every 5 s)."""
+        if kind != self._stale_kind:
+            self.get_logger().warning(f"stopping: {reason}")
+            self._stale_kind = kind
+        else:
+            self.get_logger().warning(f"still stopped: {reason}", throttle_duration_sec=5.0)
+        self._publish_stop(reason)
+
+    # -- the command tick (safety group) ---------------------------------------------------
+    def _on_timer(self) -> None:
+        if self.settings.trigger == "timer" or \
+                self._now() - self._last_step > 1.5 * self.settings.period:
+            self.control_step()
+
+    def _on_watch(self) -> None:
+        """Between ticks: stop at once when odometry or people go stale."""
+        with self._lock:
+            if self._estop.latched or self._goal is None:
+                return
+            kind, reason = self._watchdog.check(self._now(), self._odom_rx, self._crowd[3])
+            if kind and kind != self._stale_kind:
+                self._stop_stale(kind, reason)
 
     def control_step(self) -> None:
-        """One control step (module docstring); publishes at most one command."""
+        """One command tick (module docstring): a stop, a brake or a plan request."""
         s = self.settings
         now = self._now()
         self._last_step = now
-        if self._estop.latched:
-            self._publish_stop("emergency stop latched")
-            self._status("error", "stopped: emergency stop latched (publish false on "
-                         f"{s.topics['estop_topic']} to clear)", {"state": "estop"})
-            return
-        if self._goal is None:
-            if not self._idle_announced:
-                self._publish(0.0, 0.0)
-                self._idle_announced = True
-            self._status("ok", "idle: no goal", {"state": "idle"})
-            return
-        reason = self._watchdog.reason(now, self._odom_rx, self._people_rx)
-        if reason:
-            if reason != self._reason:
-                self.get_logger().warning(f"stopping: {reason}")
-            self._publish_stop(reason)
-            self._status("warn", f"stopped: {reason}", {"state": "stopped", "reason": reason})
-            return
-        if self._reason:
-            self.get_logger().info(f"resuming ({self._reason} cleared)")
+        with self._lock:
+            if self._estop.latched:
+                self._publish_stop("emergency stop latched")
+                self._status("error", "stopped: emergency stop latched (publish false on "
+                             f"{s.topics['estop_topic']} to clear)", {"state": "estop"})
+                return
+            if self._goal is None:
+                self._pending = None
+                if not self._idle_announced:
+                    self._publish(0.0, 0.0)
+                    self._idle_announced = True
+                self._status("ok", "idle: no goal", {"state": "idle"})
+                return
+            kind, reason = self._watchdog.check(now, self._odom_rx, self._crowd[3])
+            if kind:
+                self._stop_stale(kind, reason)
+                self._status("warn", f"stopped: {reason}", {"state": "stopped",
+                                                            "reason": reason})
+                return
+            if self._stale_kind:
+                self.get_logger().info(f"resuming ({self._reason} cleared)")
+                self._stale_kind = ""
             self._reason = ""
-        odom = self._odom
-        to_goal = float(np.hypot(*(self._goal - odom.position)))
-        if to_goal <= s.goal_tolerance:
-            lim = limit_command(0.0, 0.0, self._last_cmd, s.profile, s.period, s.allow_reverse)
-            self._publish(lim.v, lim.omega)
-            if lim.v == 0.0 and lim.omega == 0.0:
-                self.get_logger().info(f"goal reached ({to_goal:.2f} m)")
-                self._goal = None
-                self._idle_announced = True
-            self._status("ok", "goal reached", {"state": "arrived", "to_goal": to_goal})
-            return
+            to_goal = float(np.hypot(*(self._goal - self._odom.position)))
+            if to_goal <= s.goal_tolerance:
+                self._pending = None
+                lim = limit_command(0.0, 0.0, self._last_cmd, s.profile, s.period,
+                                    s.allow_reverse)
+                self._publish(lim.v, lim.omega)
+                if lim.v == 0.0 and lim.omega == 0.0:
+                    self.get_logger().info(f"goal reached ({to_goal:.2f} m)")
+                    self._goal = None
+                    self._idle_announced = True
+                self._status("ok", "goal reached", {"state": "arrived", "to_goal": to_goal})
+                return
+            if self._pending is not None:
+                # the plan asked for at the previous tick is not there: brake within limits
+                self._overruns += 1
+                lim = limit_command(0.0, 0.0, self._last_cmd, s.profile, s.period,
+                                    s.allow_reverse)
+                self._publish(lim.v, lim.omega)
+                self.get_logger().warning(
+                    f"planning overran the {1e3 * s.period:.0f} ms period: braking "
+                    f"({self._overruns} overruns)", throttle_duration_sec=2.0)
+                self._status("warn", "braking: planning overran the period",
+                             {"state": "braking", "to_goal": to_goal})
+            self._ticks += 1
+            self._pending = self._ticks
+        self._plan_trigger.trigger()
+
+    # -- planning (planning group) ---------------------------------------------------------
+    def _people_now(self, now: float) -> tuple[Person, ...]:
+        """People moved to ``now`` with their walking vectors (constant velocity)."""
+        people, stamp = self._crowd[0], self._crowd[1]
+        dt = min(max(now - stamp, 0.0), self.settings.people_timeout)
+        return tuple(Person(p.id, p.position + p.velocity * dt, p.velocity, p.face, p.radius)
+                     for p in people)
+
+    def _on_plan(self) -> None:
+        """Plan for the tick that asked; publish only if no newer tick came meanwhile."""
         from comet_opt.planners import Observation
 
-        h = odom.heading
-        v0, w0 = self._last_cmd
-        people = self._people_now(now)
-        obs = Observation(now, odom.position, h, v0, w0, self._goal, people, self._groups,
-                          dt=s.period)
+        s = self.settings
+        with self._lock:
+            request, goal, odom = self._pending, self._goal, self._odom
+            v0, w0 = self._last_cmd
+        if request is None or goal is None or odom is None:
+            return
+        now = self._now()
+        obs = Observation(now, odom.position, odom.heading, v0, w0, goal,
+                          self._people_now(now), self._crowd[2], dt=s.period)
         t0 = time.perf_counter()
         try:
             cmd = self.planner.step(obs)
@@ -314,31 +435,45 @@ class CometPlannerNode(Node):
             why = f"planner raised {type(exc).__name__}: {exc}"
             self.get_logger().error(f"stopping: {why}\n{traceback.format_exc(limit=3)}",
                                     throttle_duration_sec=1.0)
-            self._publish_stop(why)
-            self._status("error", f"stopped: {why}", {"state": "stopped", "reason": why})
+            with self._lock:
+                if self._pending == request:
+                    self._publish_stop(why)
+                    self._status("error", f"stopped: {why}", {"state": "stopped",
+                                                              "reason": why})
             return
         solve_time = time.perf_counter() - t0
-        lim = limit_command(v, omega, self._last_cmd, s.profile, s.period, s.allow_reverse)
-        self._publish(lim.v, lim.omega)
+        with self._lock:
+            if self._pending != request or self._estop.latched or self._goal is None:
+                return                  # too late (a brake went out), or stopped meanwhile
+            lim = limit_command(v, omega, self._last_cmd, s.profile, s.period,
+                                s.allow_reverse)
+            self._publish(lim.v, lim.omega)
+            self._pending = None
         if self._marker_pub.get_subscription_count() > 0:
             self._markers(obs.robot, lim.v, lim.omega, now)
         level = "ok" if getattr(cmd, "admissible", True) else "warn"
         self._status(level, f"driving: {mode}", {
             "state": "driving", "mode": mode, "phi": float(getattr(cmd, "phi", 0.0)),
-            "solve_time_ms": 1e3 * solve_time, "clipped": lim.clipped, "to_goal": to_goal,
+            "solve_time_ms": 1e3 * solve_time, "clipped": lim.clipped,
+            "to_goal": float(np.hypot(*(goal - odom.position))),
             "latency_ms": 1e3 * (time.perf_counter() - self._odom_rx_wall)})
 
     def _markers(self, robot: RobotState, v: float, omega: float, now: float) -> None:
         """Markers of the scene plan the planner acted on this step (never recomputed, so
         markers and command agree; None for planners without a deviation layer)."""
         scene = getattr(self.planner, "scene", None)
-        path = predict_path(robot.position[0], robot.position[1], robot.heading, v, omega)
+        path = command_arc(robot.position[0], robot.position[1], robot.heading, v, omega)
         self._marker_pub.publish(scene_markers(scene, path, self.settings.frame_id, now,
                                                method=getattr(self.planner, "method", "comet")))
 
     def stop_robot(self, reason: str = "shutdown", timeout: float = 0.5) -> None:
-        """Publish a zero command and wait (up to ``timeout`` s) until subscribers have it."""
-        self._publish_stop(reason)
+        """Publish a zero command (the last one: nothing is published after it) and wait (up
+        to ``timeout`` s) until subscribers have it."""
+        with self._lock:
+            self._publish(0.0, 0.0, final=True)
+            self._reason = reason
+            self._pending = None
+            self._closed = True
         self._status("warn", f"stopped: {reason}", {"state": "stopped", "reason": reason})
         try:
             self._cmd_pub.wait_for_all_acked(Duration(seconds=timeout))
@@ -346,11 +481,26 @@ class CometPlannerNode(Node):
             pass
 
 
+def _finish_threads(executor: MultiThreadedExecutor, timeout: float) -> bool:
+    """Stop the executor's worker threads; False if one is still busy after ``timeout`` s."""
+    pool = getattr(executor, "_executor", None)         # the executor's ThreadPoolExecutor
+    if pool is None:
+        return True
+    pool.shutdown(wait=False, cancel_futures=True)
+    end = time.monotonic() + timeout
+    for t in list(getattr(pool, "_threads", ())):
+        t.join(max(0.0, end - time.monotonic()))
+    return not any(t.is_alive() for t in getattr(pool, "_threads", ()))
+
+
 def main(args: list[str] | None = None) -> int:
     """``ros2 run comet_opt_ros comet_planner [--ros-args ...]``; clean shutdown sends zero.
 
-    SIGINT and SIGTERM end the spin loop; the node then publishes a zero command before the
-    context shuts down (rclpy's own handlers would shut the context first).
+    SIGINT and SIGTERM end the spin loop at once (the callbacks run on worker threads; the main
+    thread only waits, so it always sees the signal); the node then publishes a zero command
+    and waits up to 0.5 s for it to be acknowledged before the context shuts down (rclpy's own
+    handlers would shut the context first). A callback still running 1 s later cannot delay
+    the exit: the process then ends without waiting for it.
     """
     rclpy.init(args=sys.argv if args is None else args,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -367,16 +517,24 @@ def main(args: list[str] | None = None) -> int:
         print(f"{NODE_NAME}: invalid parameter: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    # safety, perception, planning and rclpy's default group (the /clock subscription)
+    executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     try:
         while rclpy.ok() and not stopping:
             executor.spin_once(timeout_sec=0.05)
     finally:
         node.stop_robot("shutdown")
-        executor.shutdown()
+        executor.shutdown(timeout_sec=0.0)
+        finished = _finish_threads(executor, 1.0)
         node.destroy_node()
         rclpy.try_shutdown()
+    if not finished:
+        print(f"{NODE_NAME}: a callback was still running at shutdown; exiting without it",
+              file=sys.stderr)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
     return 0
 
 

@@ -71,11 +71,14 @@ class RGBDPeople:
     deliver : callable
         ``deliver(people, stamp, groups)`` hands the people and their tracked groups
         (:class:`~comet_opt.core.planning.KnownGroup`) to the node.
+    callback_group : rclpy callback group, optional
+        Where the subscriptions run (the node's perception group, apart from its safety and
+        planning callbacks).
     """
 
     def __init__(self, node, topics: Mapping[str, str],
                  deliver: Callable[..., None], max_skew: float = 0.1,
-                 min_interval: float = 0.2) -> None:
+                 min_interval: float = 0.2, callback_group=None) -> None:
         from rclpy.qos import qos_profile_sensor_data
 
         from comet_opt.perception.detection import HOGDetector
@@ -90,11 +93,11 @@ class RGBDPeople:
         self._depth: list[Image] = []
         self._last = -np.inf
         node.create_subscription(Image, topics["color_topic"], self._on_color,
-                                 qos_profile_sensor_data)
+                                 qos_profile_sensor_data, callback_group=callback_group)
         node.create_subscription(Image, topics["depth_topic"], self._on_depth,
-                                 qos_profile_sensor_data)
+                                 qos_profile_sensor_data, callback_group=callback_group)
         node.create_subscription(CameraInfo, topics["camera_info_topic"], self._on_info,
-                                 qos_profile_sensor_data)
+                                 qos_profile_sensor_data, callback_group=callback_group)
 
     def _on_info(self, msg: CameraInfo) -> None:
         self._info = msg

@@ -87,21 +87,29 @@ class Watchdog:
     odom_timeout: float
     people_timeout: float | None = None
 
+    def check(self, now: float, odom_received: float | None,
+              people_received: float | None) -> tuple[str, str]:
+        """``(kind, sentence)``: kind '' (fresh), ``odometry`` or ``people``; the sentence says
+        which data are missing or how old they are (it changes with the age, the kind does
+        not: log on a change of kind)."""
+        if odom_received is None:
+            return "odometry", "no odometry received yet"
+        age = now - odom_received
+        if age > self.odom_timeout:
+            return "odometry", f"odometry is {age:.2f} s old (timeout {self.odom_timeout:.2f} s)"
+        if self.people_timeout is not None:
+            if people_received is None:
+                return "people", "no people data received yet"
+            age = now - people_received
+            if age > self.people_timeout:
+                return "people", (f"people data are {age:.2f} s old "
+                                  f"(timeout {self.people_timeout:.2f} s)")
+        return "", ""
+
     def reason(self, now: float, odom_received: float | None,
                people_received: float | None) -> str:
         """'' when fresh, else a sentence saying which data are missing or how old they are."""
-        if odom_received is None:
-            return "no odometry received yet"
-        age = now - odom_received
-        if age > self.odom_timeout:
-            return f"odometry is {age:.2f} s old (timeout {self.odom_timeout:.2f} s)"
-        if self.people_timeout is not None:
-            if people_received is None:
-                return "no people data received yet"
-            age = now - people_received
-            if age > self.people_timeout:
-                return f"people data are {age:.2f} s old (timeout {self.people_timeout:.2f} s)"
-        return ""
+        return self.check(now, odom_received, people_received)[1]
 
 
 @dataclass

@@ -66,6 +66,9 @@ DEFAULTS: Mapping[str, Any] = {
     "odom_timeout": 0.5,
     "people_timeout": 1.0,
     "goal_tolerance": 0.3,
+    # bounded work per people message (comet_opt_ros.tracking.bound_detections)
+    "people_range": 8.0,
+    "max_people": 64,
 }
 
 _COMET_FIELDS = tuple(f.name for f in fields(CometParams))
@@ -110,6 +113,15 @@ def _number(values: Mapping[str, Any], name: str, minimum: float | None = None,
     return val
 
 
+def _count(values: Mapping[str, Any], name: str, lo: int, hi: int) -> int:
+    val = values[name]
+    if isinstance(val, bool) or not isinstance(val, int):
+        raise SettingsError(f"{name}: expected an integer, got {val!r}")
+    if not lo <= val <= hi:
+        raise SettingsError(f"{name}: must be in [{lo}, {hi}], got {val!r}")
+    return val
+
+
 def _bool(values: Mapping[str, Any], name: str) -> bool:
     val = values[name]
     if not isinstance(val, bool):
@@ -139,6 +151,8 @@ class PlannerNodeSettings:
     odom_timeout: float
     people_timeout: float
     goal_tolerance: float
+    people_range: float
+    max_people: int
     comet: CometParams
     tracker: PoseTrackerSettings
     raw: Mapping[str, Any] = field(default_factory=dict, repr=False)
@@ -234,6 +248,8 @@ class PlannerNodeSettings:
             odom_timeout=_number(merged, "odom_timeout", 0.0),
             people_timeout=_number(merged, "people_timeout", 0.0),
             goal_tolerance=_number(merged, "goal_tolerance", 0.0),
+            people_range=_number(merged, "people_range", 0.0),
+            max_people=_count(merged, "max_people", 1, 5000),
             comet=comet, tracker=tracker, raw=merged)
 
 

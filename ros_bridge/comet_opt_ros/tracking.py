@@ -17,6 +17,11 @@ message exists as a wheel; NOTES.md). The convention of this bridge, documented 
   initialises ``v`` by the finite difference ``(z_2 - z_1) / dt``; a track seen once has
   ``v = 0`` and therefore counts as static (SPEC §2) until its second message. Speeds are
   clipped to ``max_speed``.
+- **Bounded work** (:func:`bound_detections`, before the tracker): non-finite poses, people
+  beyond ``max_range`` of the robot and all but the ``max_count`` nearest are dropped, and
+  detections closer than ``merge_distance`` to a nearer one are merged into it (two detections
+  of one body, an ordinary sensor output, are one person), so a message of any size costs the
+  tracker and the planner at most ``max_count`` people.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from scipy.optimize import linear_sum_assignment
 
 from comet_opt.core.types import Person
 
-__all__ = ["PoseTrackerSettings", "PoseArrayTracker"]
+__all__ = ["PoseTrackerSettings", "PoseArrayTracker", "BoundedDetections", "bound_detections"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +52,9 @@ class PoseTrackerSettings:
         Seconds after which an unseen track is dropped, > 0.
     max_speed : float
         Clip of the estimated walking speed (m/s), > 0.
+    merge_distance : float
+        Detections closer than this (m, >= 0) are one person (:func:`bound_detections`); two
+        bodies' centres are never this close.
     """
 
     gate: float = 0.8
@@ -54,9 +62,10 @@ class PoseTrackerSettings:
     beta: float = 0.4
     max_age: float = 1.0
     max_speed: float = 3.0
+    merge_distance: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("gate", "alpha", "beta", "max_age", "max_speed"):
+        for name in ("gate", "alpha", "beta", "max_age", "max_speed", "merge_distance"):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, (int, float)) or \
                     not math.isfinite(val):
@@ -71,6 +80,76 @@ class PoseTrackerSettings:
             raise ValueError(f"tracker.max_age: must be > 0, got {self.max_age!r}")
         if self.max_speed <= 0:
             raise ValueError(f"tracker.max_speed: must be > 0, got {self.max_speed!r}")
+        if self.merge_distance < 0:
+            raise ValueError(f"tracker.merge_distance: must be >= 0, got "
+                             f"{self.merge_distance!r}")
+
+
+@dataclass(frozen=True)
+class BoundedDetections:
+    """What :func:`bound_detections` kept and why the others were dropped (counts)."""
+
+    positions: np.ndarray
+    received: int
+    non_finite: int = 0
+    beyond_range: int = 0
+    over_cap: int = 0
+    merged: int = 0
+
+    @property
+    def dropped(self) -> int:
+        return self.received - len(self.positions)
+
+    def summary(self) -> str:
+        """One line for the log and the diagnostics ('' when nothing was dropped)."""
+        parts = [f"{n} {what}" for n, what in (
+            (self.non_finite, "non-finite"), (self.beyond_range, "beyond range"),
+            (self.over_cap, "over the cap (farthest)"), (self.merged, "duplicates merged"))
+            if n]
+        if not parts:
+            return ""
+        return f"{len(self.positions)} of {self.received} people kept ({', '.join(parts)})"
+
+
+def bound_detections(positions, center, max_range: float, max_count: int,
+                     merge_distance: float = 0.0) -> BoundedDetections:
+    """The detections a control step works on: finite, within ``max_range`` (m) of ``center``
+    (the robot; None keeps any range), the ``max_count`` nearest, duplicates merged.
+
+    Cost ``O(n)`` in the message size plus ``O(max_count^2)``; the kept positions are in order
+    of distance (nearest first), and a merged detection yields to the nearer one.
+    """
+    Z = np.asarray(positions, dtype=float).reshape(-1, 2)
+    n = len(Z)
+    finite = np.all(np.isfinite(Z), axis=1)
+    Z = Z[finite]
+    non_finite = n - len(Z)
+    if center is None:
+        d = np.zeros(len(Z))
+        beyond = 0
+    else:
+        d = np.hypot(Z[:, 0] - center[0], Z[:, 1] - center[1])
+        near = d <= max_range
+        beyond = int(len(Z) - near.sum())
+        Z, d = Z[near], d[near]
+    over = max(0, len(Z) - max_count)
+    if over:
+        keep = np.argpartition(d, max_count - 1)[:max_count]
+        Z, d = Z[keep], d[keep]
+    order = np.argsort(d, kind="stable")
+    Z = Z[order]
+    merged = 0
+    if merge_distance > 0 and len(Z) > 1:
+        D = np.hypot(Z[:, None, 0] - Z[None, :, 0], Z[:, None, 1] - Z[None, :, 1])
+        close = np.triu(D < merge_distance, k=1)
+        drop = np.zeros(len(Z), bool)
+        for i in range(len(Z)):             # a kept detection absorbs the later ones near it
+            if not drop[i]:
+                drop |= close[i] & ~drop
+        merged = int(drop.sum())
+        Z = Z[~drop]
+    Z.setflags(write=False)
+    return BoundedDetections(Z, n, non_finite, beyond, over, merged)
 
 
 @dataclass
