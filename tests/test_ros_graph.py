@@ -27,6 +27,7 @@ pytest.importorskip("rclpy", reason="the ros-jazzy-* wheels (extra [ros]) are no
 import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rcl_interfaces.msg import Log  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -78,19 +79,25 @@ class World:
     """Planner node + fake TurtleBot (the clock) + fake crowd + a tester node, one executor."""
 
     def __init__(self, context, scenario: str, cmd_type: str = "TwistStamped",
-                 node_params: dict | None = None, planner_node: bool = True) -> None:
+                 node_params: dict | None = None, planner_node: bool = True,
+                 crowd_params: dict | None = None) -> None:
         self.sc = SCENARIOS[scenario]
         x, y, th = self.sc.start
         self.robot = FakeTurtleBot(context=context, parameter_overrides=_p(
             publish_clock=True, rate=25.0, wall_period=0.004, x=x, y=y, theta=th,
             cmd_type=cmd_type, cmd_topic="/cmd_vel"))
-        self.crowd = FakeCrowd(context=context, parameter_overrides=_p(
-            use_sim_time=True, scenario=scenario, rate=10.0, shuffle=True))
+        crowd = {"use_sim_time": True, "scenario": scenario, "rate": 10.0, "shuffle": True,
+                 **(crowd_params or {})}
+        self.crowd = FakeCrowd(context=context, parameter_overrides=_p(**crowd))
         self.tester = rclpy.create_node("tester", context=context)
         self.goal_pub = self.tester.create_publisher(PoseStamped, "goal_pose", 10)
         self.estop_pub = self.tester.create_publisher(Bool, "emergency_stop", 10)
         self.status: list[tuple[float, dict]] = []
         self.tester.create_subscription(DiagnosticArray, "diagnostics", self._on_status, 50)
+        self.logs: list[tuple[float, int, str]] = []          # the planner's /rosout lines
+        self.tester.create_subscription(
+            Log, "/rosout", lambda m: self.logs.append((self.robot.sim_time, m.level, m.msg))
+            if m.name == "comet_planner" else None, 100)
         self.nodes = [self.robot, self.crowd, self.tester]
         self.node = None
         if planner_node:
@@ -239,6 +246,10 @@ def test_watchdog_stops_when_odometry_stops_and_resumes(ctx):
             sim_timeout=1.0)
         world.spin_until(lambda: False, sim_timeout=1.0)
         assert all(v == 0.0 for t, v, _ in world.robot.commands if t > t_zero)
+        # the warning once, not at the command rate (20 Hz before)
+        warned = [m for t, level, m in world.logs if t >= t_stop and "odometry" in m
+                  and level == Log.WARN]
+        assert len(warned) == 1, warned
         world.robot.publishing_odometry = True
         assert world.spin_until(lambda: world.robot.base.v > 0.1, sim_timeout=3.0)
     finally:
@@ -308,6 +319,26 @@ def test_bad_parameter_refuses_to_start_and_names_it(ctx):
         CometPlannerNode(context=ctx, parameter_overrides=[Parameter("planner", value="rrt")])
 
 
+def test_a_duplicated_pose_does_not_stop_the_robot(ctx):
+    """Two detections of one standing person (one pose twice in every message) are one person:
+    the robot drives past and reaches its goal (before, every command was zero: the planner
+    refused two people at one spot)."""
+    world = World(ctx, "empty", node_params=SCENE_PARAMS, crowd_params={
+        "scenario": "", "positions": [1.5, 1.0, 1.5, 1.0, 2.5, -1.2],
+        "velocities": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]})
+    try:
+        world.send_goal()
+        assert world.spin_until(lambda: world.node._goal is None, sim_timeout=30.0), \
+            f"the robot did not reach the goal: {world.status[-1:]}"
+        assert _at_goal(world)
+        assert max(v for _, v, _ in world.robot.commands) > 0.2
+        assert not any("planner raised" in v.get("reason", "") for _, v in world.status)
+        assert any("duplicates merged" in v.get("people_dropped", "") for _, v in world.status)
+        assert all(v.get("people") in ("0", "2") for _, v in world.status)
+    finally:
+        world.close()
+
+
 def _planner_command() -> list[str]:
     exe = Path(sys.executable).with_name("comet_planner")
     if exe.exists() or shutil.which("comet_planner"):
@@ -345,3 +376,138 @@ def test_node_runs_as_a_separate_process(ctx, ros_env):
         out = proc.communicate(timeout=5)[0].decode(errors="replace")
         world.close()
     assert "dwa-comet on turtlebot4" in out
+
+
+_FLOODER = """
+import sys, time
+import rclpy
+from geometry_msgs.msg import PoseArray
+data = open(sys.argv[1], "rb").read()
+rclpy.init()
+node = rclpy.create_node("flooder")
+pub = node.create_publisher(PoseArray, "people", 10)
+end = time.monotonic() + float(sys.argv[2])
+while time.monotonic() < end:
+    pub.publish(data)
+    time.sleep(0.1)
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+def _flood_message(n: int, seed: int = 0) -> bytes:
+    """A serialized, unstamped PoseArray of ``n`` people scattered over 200 m x 200 m, a few
+    of them beside the robot's way; built once, so publishing it costs no Python objects."""
+    from rclpy.serialization import serialize_message
+
+    from comet_opt_ros.conversions import pose_array_from_positions
+
+    rng = np.random.default_rng(seed)
+    P = rng.uniform(-100.0, 100.0, (n, 2))
+    k = min(n, 12)
+    P[:k] = rng.uniform([2.0, 1.2], [12.0, 3.0], (k, 2))
+    return serialize_message(pose_array_from_positions(0.0, P))   # stamp 0: receipt time
+
+
+def test_separate_node_never_blocks_on_a_10000_pose_flood(ctx, ros_env, tmp_path):
+    """10,000-pose messages at 10 Hz from another process, with an e-stop in the middle
+    (issue 13): commands keep coming (no gap over 0.5 s), the e-stop gives a zero within
+    0.3 s, SIGINT ends the node within 2 s. Wall time throughout (no sim clock); the node, the
+    flood and this test (fake robot, e-stop) are three processes."""
+    import threading
+
+    from geometry_msgs.msg import PoseArray, TwistStamped
+
+    robot = FakeTurtleBot(context=ctx, parameter_overrides=_p(rate=50.0, cmd_topic="/cmd_vel"))
+    tester = rclpy.create_node("flood_tester", context=ctx)
+    goal_pub = tester.create_publisher(PoseStamped, "goal_pose", 10)
+    estop_pub = tester.create_publisher(Bool, "emergency_stop", 10)
+    people_pub = tester.create_publisher(PoseArray, "people", 10)
+    received: list[tuple[float, float, float]] = []            # (monotonic, v, omega)
+    status: list[tuple[float, dict]] = []
+    tester.create_subscription(
+        TwistStamped, "/cmd_vel",
+        lambda m: received.append((time.monotonic(), m.twist.linear.x, m.twist.angular.z)), 50)
+    tester.create_subscription(
+        DiagnosticArray, "diagnostics",
+        lambda m: status.append((time.monotonic(),
+                                 {kv.key: kv.value for kv in m.status[0].values})), 50)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(robot)
+    executor.add_node(tester)
+    done = threading.Event()
+
+    def spin() -> None:
+        while not done.is_set():
+            executor.spin_once(timeout_sec=0.01)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    small = _flood_message(3)
+    flood_file = tmp_path / "flood.cdr"
+    flood_file.write_bytes(_flood_message(10_000))
+    env = dict(os.environ)           # carries ROS_DOMAIN_ID and the LOCALHOST range
+    node = subprocess.Popen(_planner_command() + [
+        "--ros-args", "--params-file", str(ROS_DIR / "config" / "turtlebot4.yaml"),
+        "-p", "cmd_topic:=/cmd_vel"], env=env, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT)
+    flooder = None
+    try:
+        goal = PoseStamped()
+        goal.header.frame_id = "odom"
+        goal.pose.position.x = 50.0
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end and not any(v > 0.1 for _, v, _ in received):
+            goal_pub.publish(goal)
+            people_pub.publish(small)
+            time.sleep(0.1)
+        assert any(v > 0.1 for _, v, _ in received), "the node never drove"
+        # the flood takes over from here (this publisher stays silent)
+        flooder = subprocess.Popen([sys.executable, "-c", _FLOODER, str(flood_file), "30"],
+                                   env=env)
+
+        def flooded() -> list[tuple[float, dict]]:
+            return [(t, s) for t, s in status if s.get("people_received") == "10000"]
+
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end and not flooded():
+            time.sleep(0.05)
+        assert flooded(), f"the flood never reached the node: {status[-1:]}"
+        t_flood = flooded()[0][0]
+        time.sleep(1.5)
+        estop_pub.publish(Bool(data=True))
+        t_estop = time.monotonic()
+        time.sleep(1.5)
+        t_sigint = time.monotonic()
+        node.send_signal(signal.SIGINT)
+        node.wait(timeout=10)
+        t_exit = time.monotonic()
+    finally:
+        for proc in (node, flooder):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+        out = node.communicate(timeout=5)[0].decode(errors="replace")
+        if flooder is not None:
+            flooder.wait(timeout=5)
+        done.set()
+        spinner.join(timeout=2)
+        executor.shutdown()
+        robot.destroy_node()
+        tester.destroy_node()
+    times = np.array([t for t, _, _ in received if t_flood <= t <= t_sigint])
+    gaps = np.diff(np.concatenate([[t_flood], times, [t_sigint]]))
+    after = [(t, v, w) for t, v, w in received if t >= t_estop]
+    zero = next((t for t, v, w in after if (v, w) == (0.0, 0.0)), math.inf)
+    print(f"flood: {len(times)} commands in {t_sigint - t_flood:.1f} s, largest gap "
+          f"{gaps.max():.3f} s, zero {zero - t_estop:.3f} s after the e-stop, exit "
+          f"{t_exit - t_sigint:.2f} s after SIGINT")
+    assert node.returncode == 0, out
+    assert t_exit - t_sigint <= 2.0, f"exit took {t_exit - t_sigint:.2f} s"
+    assert len(times) > 20
+    assert gaps.max() <= 0.5, f"a command gap of {gaps.max():.2f} s"
+    assert zero - t_estop <= 0.3, f"zero {zero - t_estop:.2f} s after the e-stop"
+    assert all((v, w) == (0.0, 0.0) for t, v, w in after if t >= zero)
+    # before the e-stop the node kept driving among the bounded crowd, and said what it dropped
+    assert any(v > 0.0 for t, v, _ in received if t_flood <= t < t_estop)
+    assert all(int(s["people"]) <= 64 for _, s in flooded())
+    assert "beyond range" in flooded()[-1][1]["people_dropped"]

@@ -82,7 +82,7 @@ class FakeTurtleBot(Node):
         self._last_cmd_time = 0.0
         self._last_t: float | None = None
         msg_type = TwistStamped if p["cmd_type"] == "TwistStamped" else Twist
-        self.create_subscription(msg_type, p["cmd_topic"], self._on_cmd, 10)
+        self._cmd_sub = self.create_subscription(msg_type, p["cmd_topic"], self._on_cmd, 10)
         self._odom_pub = self.create_publisher(Odometry, p["odom_topic"],
                                                qos_profile_sensor_data)
         self._clock_pub = None
@@ -105,7 +105,17 @@ class FakeTurtleBot(Node):
         self._last_cmd_time = t
         self.commands.append((t, v, w))
 
+    def _take_pending_commands(self) -> None:
+        """Commands that arrived since the last step act from now, before this step: a base
+        applies a command when it arrives, but an executor may run this timer before the
+        command's callback (then a clock step would pass unseen in the record)."""
+        sub = self._cmd_sub
+        with sub.handle:
+            while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                self._on_cmd(got[0])
+
     def _tick(self) -> None:
+        self._take_pending_commands()
         if self._clock_pub is not None:
             dt = self.dt
             self.sim_time += dt

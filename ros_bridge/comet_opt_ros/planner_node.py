@@ -31,7 +31,8 @@ and is then bounded to ``max_people`` within ``people_range`` (:func:`bound_dete
 a diagnostic). **Deadline**: if the plan requested at one tick is not there at the next, that
 tick publishes the braking command (toward zero within the limits) and the late plan is
 discarded. Between ticks a watchdog check (:data:`WATCH_RATE`) stops the robot as soon as data
-go stale. SIGINT/SIGTERM always end the node within about 1.5 s.
+go stale; their age counts from receipt, or from the stamp when that is earlier and the clocks
+agree (:data:`CLOCK_AGREEMENT`). SIGINT/SIGTERM always end the node within about 1.5 s.
 
 Stop commands (cases 1, 3, 5's exception and shutdown) are exactly zero.
 """
@@ -79,10 +80,13 @@ from .safety import EmergencyStopLatch, Watchdog, limit_command
 from .settings import NODE_NAME, PlannerNodeSettings, SettingsError, declared_defaults
 from .tracking import BoundedDetections, PoseArrayTracker, bound_detections
 
-__all__ = ["CometPlannerNode", "build_planner", "predict_path", "main", "WATCH_RATE"]
+__all__ = ["CometPlannerNode", "build_planner", "predict_path", "main", "WATCH_RATE",
+           "CLOCK_AGREEMENT"]
 
 #: Rate (Hz) of the watchdog check between command ticks (when the command rate is lower).
 WATCH_RATE = 50.0
+#: Largest difference (s) between a message's stamp and its receipt for the stamp to count.
+CLOCK_AGREEMENT = 0.1
 
 
 def build_planner(settings: PlannerNodeSettings):
@@ -168,7 +172,9 @@ class CometPlannerNode(Node):
         self._idle_announced = False
         self._reason = ""
         self._stale_kind = ""
+        self._stale_logged = 0.0
         self._pending: int | None = None     # the tick whose plan is awaited
+        self._pending_wall = 0.0             # when it was asked for (monotonic wall clock)
         self._ticks = 0
         self._overruns = 0
         self._closed = False
@@ -203,11 +209,17 @@ class CometPlannerNode(Node):
                                                          callback_group=self.planning_group)
         self._timer = self.create_timer(s.period, self._on_timer,
                                         callback_group=self.safety_group)
-        # Watchdog check between ticks (at least 50 Hz), so stale data stop the robot within
-        # its timeout plus 20 ms, not plus a whole command period.
-        if s.rate < WATCH_RATE:
-            self.create_timer(1.0 / WATCH_RATE, self._on_watch,
-                              callback_group=self.safety_group)
+        # The watchdog between ticks, without periodic work while data flow: each source has
+        # a timer that every message resets; it runs out a little before the source's timeout
+        # and starts a check at WATCH_RATE, which stops the robot as soon as the data are
+        # stale (within the timeout plus 1 / WATCH_RATE, not plus a command period) and ends
+        # when they are fresh again or the robot is stopped.
+        self._watch = self.create_timer(1.0 / WATCH_RATE, self._on_watch,
+                                        callback_group=self.safety_group)
+        self._watch.cancel()
+        self._odom_alarm = self._alarm(s.odom_timeout)
+        self._people_alarm = self._alarm(s.people_timeout) \
+            if s.people_source != "none" else None
         self.get_logger().info(
             f"{s.planner} on {s.profile.name}: {s.cmd_topic} "
             f"({'TwistStamped' if s.cmd_stamped else 'Twist'}) at {s.rate:g} Hz, "
@@ -225,7 +237,8 @@ class CometPlannerNode(Node):
             self.get_logger().warning(f"odometry ignored: {exc}", throttle_duration_sec=2.0)
             return
         self._odom = odom
-        self._odom_rx = self._now()
+        self._odom_rx = self._received_at(odom.stamp)
+        self._odom_alarm.reset()
         self._odom_rx_wall = time.perf_counter()
         # one command per period slot, from the first odometry message in the slot
         if self.settings.trigger == "odometry" and \
@@ -291,7 +304,19 @@ class CometPlannerNode(Node):
         self._set_people(people, stamp)
 
     def _set_people(self, people: Sequence[Person], stamp: float, groups=None) -> None:
-        self._crowd = (tuple(people), stamp, groups, self._now())
+        self._crowd = (tuple(people), stamp, groups, self._received_at(stamp))
+        if self._people_alarm is not None:
+            self._people_alarm.reset()
+
+    def _received_at(self, stamp: float) -> float:
+        """When data count as received, for the watchdog: now, or the message's stamp when it
+        is earlier and the clocks agree within :data:`CLOCK_AGREEMENT` s. Data thus never
+        look fresher than their receipt, and a stamp a clock step behind (sim time) is not
+        taken as a clock step newer."""
+        now = self._now()
+        if stamp > 0.0 and 0.0 <= now - stamp <= CLOCK_AGREEMENT:
+            return stamp
+        return now
 
     @property
     def _people(self) -> tuple[Person, ...]:
@@ -328,12 +353,14 @@ class CometPlannerNode(Node):
                                               message, base))
 
     def _stop_stale(self, kind: str, reason: str) -> None:
-        """Zero for stale data; the warning once per kind of staleness (and every 5 s)."""
+        """Zero for stale data; the warning once per kind of staleness, then every 5 s."""
+        now = self._now()
         if kind != self._stale_kind:
             self.get_logger().warning(f"stopping: {reason}")
-            self._stale_kind = kind
-        else:
-            self.get_logger().warning(f"still stopped: {reason}", throttle_duration_sec=5.0)
+            self._stale_kind, self._stale_logged = kind, now
+        elif now - self._stale_logged >= 5.0:
+            self.get_logger().warning(f"still stopped: {reason}")
+            self._stale_logged = now
         self._publish_stop(reason)
 
     # -- the command tick (safety group) ---------------------------------------------------
@@ -342,14 +369,37 @@ class CometPlannerNode(Node):
                 self._now() - self._last_step > 1.5 * self.settings.period:
             self.control_step()
 
+    def _alarm(self, timeout: float):
+        """A timer that runs out :meth:`_alarm_after` after the last reset, and then starts the
+        watchdog check."""
+        return self.create_timer(self._alarm_after(timeout), self._watch.reset,
+                                 callback_group=self.safety_group)
+
+    @staticmethod
+    def _alarm_after(timeout: float) -> float:
+        """``timeout`` less the stamp tolerance and two checks (the alarm is reset on receipt,
+        the age counts from the stamp)."""
+        return max(timeout - CLOCK_AGREEMENT - 2.0 / WATCH_RATE, 1.0 / WATCH_RATE)
+
     def _on_watch(self) -> None:
-        """Between ticks: stop at once when odometry or people go stale."""
+        """The watchdog check between ticks: stop at once when odometry or people are stale.
+        It ends when the robot is stopped (the tick keeps the zeros going), or when every
+        source is fresh again (its alarm then starts it the next time)."""
+        s = self.settings
         with self._lock:
-            if self._estop.latched or self._goal is None:
+            now = self._now()
+            kind, reason = self._watchdog.check(now, self._odom_rx, self._crowd[3])
+            if kind:
+                if kind != self._stale_kind and not self._estop.latched and \
+                        self._goal is not None:
+                    self._stop_stale(kind, reason)
+                self._watch.cancel()
                 return
-            kind, reason = self._watchdog.check(self._now(), self._odom_rx, self._crowd[3])
-            if kind and kind != self._stale_kind:
-                self._stop_stale(kind, reason)
+            people_rx = self._crowd[3]
+            if now - self._odom_rx < self._alarm_after(s.odom_timeout) and (
+                    self._people_alarm is None or people_rx is None
+                    or now - people_rx < self._alarm_after(s.people_timeout)):
+                self._watch.cancel()
 
     def control_step(self) -> None:
         """One command tick (module docstring): a stop, a brake or a plan request."""
@@ -392,7 +442,11 @@ class CometPlannerNode(Node):
                 self._status("ok", "goal reached", {"state": "arrived", "to_goal": to_goal})
                 return
             if self._pending is not None:
-                # the plan asked for at the previous tick is not there: brake within limits
+                if time.monotonic() - self._pending_wall <= s.period:
+                    # asked for less than a period of computing time ago (a simulation clock
+                    # may run faster than the wall clock): still in time, keep waiting
+                    return
+                # the plan asked for a period ago is not there: brake within limits
                 self._overruns += 1
                 lim = limit_command(0.0, 0.0, self._last_cmd, s.profile, s.period,
                                     s.allow_reverse)
@@ -404,6 +458,7 @@ class CometPlannerNode(Node):
                              {"state": "braking", "to_goal": to_goal})
             self._ticks += 1
             self._pending = self._ticks
+            self._pending_wall = time.monotonic()
         self._plan_trigger.trigger()
 
     # -- planning (planning group) ---------------------------------------------------------
