@@ -23,11 +23,14 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=[PACKAGE],
+    package_dir={"": "."},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", _files("launch/*.launch.py")),
         (f"share/{PACKAGE}/config", _files("config/*.yaml")),
+        (f"share/{PACKAGE}/rviz", _files("rviz/*.rviz")),
+        (f"share/{PACKAGE}/foxglove", _files("foxglove/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -35,7 +38,7 @@ setup(
     maintainer_email="comet-opt@example.org",
     description="ROS 2 Jazzy bridge for comet-opt: comet_planner node, fake TurtleBot and crowd",
     license="MIT",
-    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
             f"comet_planner = {PACKAGE}.planner_node:main",

@@ -3,9 +3,12 @@
     ros2 launch comet_opt_ros comet_planner.launch.py robot:=turtlebot4
     ros2 launch comet_opt_ros comet_planner.launch.py robot:=turtlebot2 use_sim_time:=true
     ros2 launch comet_opt_ros comet_planner.launch.py params_file:=/path/to/my_robot.yaml
+    ros2 launch comet_opt_ros comet_planner.launch.py rviz:=true
 
 ``robot`` picks ``config/<robot>.yaml`` from the package share directory; ``params_file``
 replaces it. ``namespace`` runs the node under a namespace (TurtleBot 4 multi-robot setups).
+``rviz:=true`` also starts RViz2 with ``rviz/comet.rviz`` (odometry, people, commands,
+markers, tf; the same topics as the Foxglove layout ``foxglove/comet.json``).
 """
 
 import os
@@ -41,10 +44,16 @@ def generate_launch_description():
                               description="Use /clock (Gazebo or the fake TurtleBot)"),
         DeclareLaunchArgument("namespace", default_value="",
                               description="Namespace of the node"),
+        DeclareLaunchArgument("rviz", default_value="false", choices=["true", "false"],
+                              description="Also start RViz2 with rviz/comet.rviz"),
         Node(**common, condition=UnlessCondition(is_set(params_file)),
              parameters=[default_config, {"use_sim_time": use_sim_time}]),
         Node(**common, condition=IfCondition(is_set(params_file)),
              parameters=[params_file, {"use_sim_time": use_sim_time}]),
+        Node(package="rviz2", executable="rviz2", name="rviz2", namespace=namespace,
+             arguments=["-d", os.path.join(share, "rviz", "comet.rviz")],
+             parameters=[{"use_sim_time": use_sim_time}],
+             condition=IfCondition(LaunchConfiguration("rviz"))),
     ])
 
 
