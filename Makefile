@@ -1,44 +1,91 @@
 # comet-opt: `make run` sets up .venv and runs the main job; `make test` runs the whole suite.
+# Each stage prints one line; pip's and apt's output goes to .venv/install.log (shown on failure).
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml,mcap
-STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml ros_bridge/setup.py 2>/dev/null | cksum | cut -d' ' -f1)
+LOG     := $(VENV)/install.log
+# Exact versions for these machines (Python 3.11, x86_64 Linux), used as pip constraints;
+# pyproject.toml keeps compatible ranges for library users. `make lock` regenerates it.
+LOCK    := requirements.lock
+EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml,mcap,ros-dev
+STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml ros_bridge/setup.py $(LOCK) 2>/dev/null | cksum | cut -d' ' -f1)
+comma   := ,
 
-.PHONY: run test lint venv bench clean sysdeps
+# $(call logged,COMMAND): run COMMAND with its output appended to $(LOG); on failure print the
+# end of the log and stop.
+logged = { $(1); } >>$(LOG) 2>&1 || { echo "failed: $(1)"; echo "--- last lines of $(LOG) ---"; \
+  tail -n 60 $(LOG); exit 1; }
+
+.PHONY: run test lint venv bench clean sysdeps lock colcon
 
 $(BIN)/python:
-	$(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip setuptools wheel
+	@echo "venv: creating $(VENV) (install output in $(LOG))"
+	@$(PY) -m venv $(VENV)
+	@: > $(LOG)
+	@$(call logged,$(BIN)/python -m pip install --upgrade pip setuptools wheel)
 
 # System library the RealSense driver (pyrealsense2) needs; installed with apt-get where we are
 # root (CI, fresh machines), otherwise the RealSense tests say why they skip.
-sysdeps:
+sysdeps: $(BIN)/python
 	@if ! ldconfig -p 2>/dev/null | grep libusb-1.0.so.0 >/dev/null; then \
 	  if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
-	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0; \
+	    echo "sysdeps: installing libusb-1.0-0 with apt-get"; \
+	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0; } \
+	      >>$(LOG) 2>&1 || { echo "failed: apt-get install libusb-1.0-0"; tail -n 30 $(LOG); exit 1; }; \
 	  else echo "libusb-1.0-0 missing (apt-get install libusb-1.0-0): RealSense tests will skip"; fi; \
 	fi
 
-$(STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install -q -e ".[$(EXTRAS)]"
-	$(BIN)/python -m pip install -q -e ros_bridge --no-deps --no-build-isolation
-	$(BIN)/python -m comet_opt.perception.assets fetch || echo "face model not fetched: face tests will say so"
-	rm -f $(VENV)/.installed-*
-	touch $(STAMP)
+$(STAMP): $(BIN)/python pyproject.toml $(LOCK)
+	@echo "install: comet-opt [$(EXTRAS)] with the versions of $(LOCK)"
+	@$(call logged,$(BIN)/python -m pip install -e ".[$(EXTRAS)]" -c $(LOCK))
+	@echo "install: the ROS 2 package ros_bridge (comet_opt_ros)"
+	@$(call logged,$(BIN)/python -m pip install -e ros_bridge --no-deps --no-build-isolation)
+	@echo "install: face models for perception"
+	@$(BIN)/python -m comet_opt.perception.assets fetch >>$(LOG) 2>&1 \
+	  || echo "face model not fetched: face tests will say so (see $(LOG))"
+	@rm -f $(VENV)/.installed-*
+	@touch $(STAMP)
 
 venv: sysdeps $(STAMP)
 
 run: sysdeps $(STAMP)
-	$(BIN)/comet-opt example --out out/example
-	$(BIN)/comet-opt simulate --preset quick --out out/simulate
+	@echo "example: the built-in crowded scene -> out/example/"
+	@$(BIN)/comet-opt example --out out/example
+	@echo "simulate: the corridor at 10-50 people, four planners -> out/simulate/report.md"
+	@$(BIN)/comet-opt simulate --preset quick --out out/simulate
+	@echo "done: out/example/ and out/simulate/report.md"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+# The ROS 2 package built with colcon in a temporary workspace and tested with colcon test
+# (its own tests in ros_bridge/test); fails on any test failure that colcon test-result finds.
+colcon: $(STAMP)
+	@echo "colcon: build and test ros_bridge in a temporary workspace"
+	@ws=$$(mktemp -d) && trap 'rm -rf "$$ws"' EXIT && mkdir -p "$$ws/src" \
+	  && cp -r ros_bridge "$$ws/src/comet_opt_ros" && cd "$$ws" \
+	  && export PATH="$(CURDIR)/$(BIN):$$PATH" PYTHONDONTWRITEBYTECODE= \
+	     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST \
+	     ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( $$$$ % 100 + 1 ))} \
+	  && colcon build --event-handlers console_cohesion- > build.log 2>&1 \
+	  || { echo "failed: colcon build"; cat build.log; exit 1; }; \
+	  colcon test --event-handlers console_cohesion- > test.log 2>&1; \
+	  if colcon test-result --verbose > result.log 2>&1; then \
+	    tail -n 1 result.log; \
+	  else echo "failed: colcon test"; cat test.log result.log; exit 1; fi
+
 test: sysdeps $(STAMP)
 	$(BIN)/ruff check .
+	@$(MAKE) --no-print-directory colcon
 	$(BIN)/python -m pytest -q -n 2 tests
+
+# Regenerate $(LOCK) from pyproject.toml for every extra above (uv resolves against the
+# package index; commit the result).
+lock: $(BIN)/python
+	@echo "lock: resolving [$(EXTRAS)] into $(LOCK) with uv"
+	@$(call logged,$(BIN)/python -m pip install "uv>=0.13$(comma)<0.14")
+	@$(call logged,$(BIN)/uv pip compile pyproject.toml $(foreach e,$(subst $(comma), ,$(EXTRAS)),--extra $(e)) --python-version 3.11 --python-platform x86_64-manylinux_2_28 --custom-compile-command "make lock" -q -o $(LOCK))
+	@echo "lock: $(LOCK) ($$(grep -c '==' $(LOCK)) pinned packages)"
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
