@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml
 STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml ros_bridge/setup.py 2>/dev/null | cksum | cut -d' ' -f1)
 
-.PHONY: run test lint venv bench clean sysdeps
+.PHONY: run test lint lint-imports venv bench clean sysdeps
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -36,8 +36,19 @@ run: sysdeps $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+# The import contract of pyproject.toml ([tool.importlinter]) on the installed layout:
+# models/ and solvers/ install as comet_opt.models and comet_opt.solvers (package-dir), so
+# the check runs on a copy laid out as a wheel installs it.
+LINT_SITE := $(VENV)/lint-site
+lint-imports: $(STAMP)
+	rm -rf $(LINT_SITE) && mkdir -p $(LINT_SITE)
+	cp -r comet_opt $(LINT_SITE)/comet_opt && cp -r models $(LINT_SITE)/comet_opt/models
+	cp -r solvers $(LINT_SITE)/comet_opt/solvers && cp -r ros_bridge/comet_opt_ros $(LINT_SITE)/
+	cd $(LINT_SITE) && PYTHONPATH=. ../bin/lint-imports --config ../../pyproject.toml --no-cache
+
 test: sysdeps $(STAMP)
 	$(BIN)/ruff check .
+	$(MAKE) --no-print-directory lint-imports
 	$(BIN)/python -m pytest -q -n 2 tests
 
 bench: $(STAMP)

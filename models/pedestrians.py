@@ -10,7 +10,7 @@ predicted freezing zone of a group is the zone of eq. 14 built from the members'
   velocity, so the hull may change shape from stage to stage.
 
 ``lead_time`` defaults to ``params.t_h``: the stage-0 zones are then exactly the planner's PFZs
-(:func:`comet_opt.method.freezing_zone.group_zone`), in the same order, so a
+(:func:`comet_opt.method.freezing_zone.group_zone`, the PFZs of eq. 14), in the same order, so a
 ``DeviationResult.zone`` index names the same zone at every stage. ``lead_time=0`` gives the
 zones the people occupy at ``t_k`` themselves. Inflation follows SPEC §5.
 
@@ -27,9 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from comet_opt.core.params import CometParams
-from comet_opt.core.problem import Zone
+from comet_opt.core.problem import Zone, inflate
 from comet_opt.core.types import Group, Person
-from comet_opt.method.freezing_zone import inflate
 
 __all__ = ["predict_positions", "predict_zones", "ZoneForecast", "METHODS"]
 

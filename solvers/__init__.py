@@ -12,10 +12,11 @@ that adds a missing one. The MPC lives in :mod:`comet_opt.solvers.mpc`.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.util
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from comet_opt.core.problem import (
     CometOptError,
@@ -31,12 +32,17 @@ from comet_opt.core.problem import (
 __all__ = [
     "CometOptError", "DeviationProblem", "DeviationResult", "ProblemError", "SolverError",
     "SolverNotFound", "Zone", "wrap_angle", "SolverInfo", "available_solvers", "solver_info",
-    "registered_solvers",
+    "registered_solvers", "solver_family",
     "solver_function", "solve_deviation", "register_solver", "unregister_solver",
-    "SOLVER_EXTRAS", "KINDS",
+    "SOLVER_EXTRAS", "KINDS", "FAMILIES",
 ]
 
 KINDS = ("exact", "program", "batched")
+#: Settings families (what a benchmark tolerance profile configures, SPEC-independent):
+#: declared per solver, never guessed from its name.
+FAMILIES = ("exact", "batched", "global", "nlp", "qp", "other")
+#: qpsolvers backends whose Python package is a core dependency of comet-opt (no extra).
+_CORE_QP = ("osqp",)
 
 
 class SolverInfo(NamedTuple):
@@ -48,57 +54,96 @@ class SolverInfo(NamedTuple):
     kind: str = "program"             # one of KINDS
     requires: tuple[str, ...] = ()    # importable modules the backend needs
     description: str = ""
+    family: str = "other"             # one of FAMILIES
+    settings: tuple[tuple[str, Any], ...] = ()   # fixed keyword arguments of the function
 
 
 _QP = "half-space QP variant (target in the disk; qpsolvers backend {})"
-_REGISTRY: dict[str, SolverInfo] = {
+_STATIC: dict[str, SolverInfo] = {
     "exact": SolverInfo("comet_opt.solvers.exact", "solve", None, "exact", (),
-                        "closed form (SPEC §6)"),
+                        "closed form (SPEC §6)", "exact"),
     "batched": SolverInfo("comet_opt.solvers.batched", "solve", None, "batched", (),
-                          "closed form, numpy-vectorised over problems"),
+                          "closed form, numpy-vectorised over problems", "batched"),
     "torch-batched": SolverInfo("comet_opt.solvers.batched_torch", "solve", "torch", "batched",
-                                ("torch",), "closed form, torch-vectorised (GPU if present)"),
+                                ("torch",), "closed form, torch-vectorised (GPU if present)",
+                                "batched"),
     "miqcp": SolverInfo("comet_opt.solvers.miqcp_scip", "solve", "global", "program",
-                        ("pyscipopt",), "global MIQCP (SCIP)"),
+                        ("pyscipopt",), "global MIQCP (SCIP)", "global"),
     **{f"nlp-{b}": SolverInfo("comet_opt.solvers.nlp_casadi", f"solve_{b}", None, "program",
-                              ("casadi",), f"dual separating-hyperplane NLP (casadi {b})")
+                              ("casadi",), f"dual separating-hyperplane NLP (casadi {b})",
+                              "nlp")
        for b in ("ipopt", "fatrop", "sqp")},
-    **{f"qp-{b}": SolverInfo("comet_opt.solvers.halfspace_qp", f"solve_{b}",
-                             None if b == "osqp" else "qp", "program", ("qpsolvers", mod),
-                             _QP.format(b))
-       for b, mod in (("daqp", "daqp"), ("quadprog", "quadprog"), ("osqp", "osqp"),
-                      ("clarabel", "clarabel"), ("piqp", "piqp"), ("proxqp", "proxsuite"),
-                      ("highs", "highspy"))},
     "qp-osqp-direct": SolverInfo("comet_opt.solvers.qp_osqp_direct", "solve_osqp_direct", None,
                                  "program", ("osqp",),
-                                 "half-space QP variant (osqp set up once, then updated)"),
+                                 "half-space QP variant (osqp set up once, then updated)", "qp"),
 }
+_USER: dict[str, SolverInfo] = {}
+_REMOVED: set[str] = set()
 _loaded: dict[str, Callable[..., DeviationResult]] = {}
+
+
+@functools.cache
+def _qp_table() -> dict[str, SolverInfo]:
+    """One ``qp-<backend>`` per solver that ``qpsolvers`` can drive here
+    (``qpsolvers.available_solvers``, read once: importing qpsolvers takes ~0.7 s, so the
+    table is built the first time a ``qp-*`` name or the whole list is asked for). A backend
+    that qpsolvers drives needs no code change here."""
+    try:
+        import qpsolvers
+    except ImportError:  # pragma: no cover - qpsolvers is a core dependency
+        return {}
+    return {f"qp-{b}": SolverInfo("comet_opt.solvers.halfspace_qp", "solve",
+                                  None if b in _CORE_QP else "qp", "program", ("qpsolvers",),
+                                  _QP.format(b), "qp", (("backend", b),))
+            for b in sorted(qpsolvers.available_solvers)}
+
+
+def _table(with_qp: bool = True) -> dict[str, SolverInfo]:
+    table = dict(_STATIC)
+    if with_qp:
+        table.update(_qp_table())
+    table.update(_USER)
+    for name in _REMOVED:
+        table.pop(name, None)
+    return table
 
 
 def register_solver(name: str, module: str, function: str = "solve", extra: str | None = None,
                     kind: str = "program", requires: tuple[str, ...] = (),
-                    description: str = "") -> None:
+                    description: str = "", family: str = "other") -> None:
     """Register a deviation solver ``module.function`` under ``name``."""
     if kind not in KINDS:
         raise ValueError(f"kind: must be one of {KINDS}, got {kind!r}")
-    _REGISTRY[name] = SolverInfo(module, function, extra, kind, tuple(requires), description)
+    if family not in FAMILIES:
+        raise ValueError(f"family: must be one of {FAMILIES}, got {family!r}")
+    _USER[name] = SolverInfo(module, function, extra, kind, tuple(requires), description,
+                             family)
+    _REMOVED.discard(name)
     _loaded.pop(name, None)
 
 
 def unregister_solver(name: str) -> None:
     """Remove a solver registered with :func:`register_solver` (no error if absent)."""
-    _REGISTRY.pop(name, None)
+    if _USER.pop(name, None) is None:
+        _REMOVED.add(name)
     _loaded.pop(name, None)
 
 
 def solver_info(name: str) -> SolverInfo:
     """The registry entry of ``name`` (raises :class:`SolverNotFound`)."""
+    table = _table(with_qp=name.startswith("qp-"))
     try:
-        return _REGISTRY[name]
+        return table[name]
     except KeyError:
-        raise SolverNotFound(f"solver {name!r} is not registered; available: "
+        hint = (" (qpsolvers cannot drive that backend here; pip install 'comet-opt[qp]' "
+                "for more)") if name.startswith("qp-") else ""
+        raise SolverNotFound(f"solver {name!r} is not registered{hint}; available: "
                              f"{', '.join(available_solvers())}") from None
+
+
+def solver_family(name: str) -> str:
+    """The declared settings family of a registered solver (:data:`FAMILIES`)."""
+    return solver_info(name).family
 
 
 def _installed(info: SolverInfo) -> bool:
@@ -110,17 +155,19 @@ def _installed(info: SolverInfo) -> bool:
 
 def registered_solvers() -> dict[str, SolverInfo]:
     """A copy of the registry: name -> :class:`SolverInfo`, installed or not."""
-    return dict(_REGISTRY)
+    return _table()
 
 
 def available_solvers(kind: str | None = None) -> list[str]:
     """Names of the registered solvers whose backend is installed (optionally of one kind)."""
-    return [n for n, info in _REGISTRY.items()
+    return [n for n, info in _table().items()
             if (kind is None or info.kind == kind) and _installed(info)]
 
 
-#: solver name -> the pip extra that installs its backend (None: a core dependency).
-SOLVER_EXTRAS: dict[str, str | None] = {n: i.extra for n, i in _REGISTRY.items()}
+def __getattr__(name: str):
+    if name == "SOLVER_EXTRAS":     # solver name -> the pip extra of its backend (None: core)
+        return {n: i.extra for n, i in _table().items()}
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def solver_function(name: str) -> Callable[..., DeviationResult]:
@@ -134,6 +181,8 @@ def solver_function(name: str) -> Callable[..., DeviationResult]:
         hint = f" (pip install 'comet-opt[{info.extra}]')" if info.extra else ""
         raise SolverNotFound(f"solver {name!r} is not installed{hint}: {exc}; available: "
                              f"{', '.join(available_solvers())}") from None
+    if info.settings:
+        fn = functools.partial(fn, **dict(info.settings))
     _loaded[name] = fn
     return fn
 

@@ -39,11 +39,13 @@ same mode and zone; the cross-check (:mod:`comet_opt.bench.agreement`) compares 
 current trajectory enters no zone), ``avoid`` (a target in the disk outside every zone),
 ``fallback``, ``infeasible``.
 
-Backends are the ``qpsolvers`` solvers (``qp-daqp``, ``qp-quadprog``, ``qp-osqp``,
-``qp-clarabel``, ``qp-piqp``, ``qp-proxqp``, ``qp-highs``) with tightened tolerances
-(:data:`BACKEND_OPTIONS`: the defaults of the first-order and interior-point solvers are
-1e-3-1e-5 off on these problems, ProxQP needs ``check_duality_gap``), and osqp driven directly
-(``qp-osqp-direct``, :mod:`.qp_osqp_`), set up once per stage and updated per QP.
+Backends are every solver ``qpsolvers`` can drive here (``qp-<name>`` for each name in
+``qpsolvers.available_solvers``: daqp, quadprog, osqp, clarabel, piqp, proxqp, highs with the
+``[qp]`` extra; a solver qpsolvers adds needs no change here), with tightened tolerances where
+the defaults are too loose (:data:`BACKEND_OPTIONS`: the first-order and interior-point
+solvers are 1e-3-1e-5 off on these problems, ProxQP needs ``check_duality_gap``), and osqp
+driven directly (``qp-osqp-direct``, :mod:`.qp_osqp_direct`), set up once per stage and
+updated per QP.
 """
 
 from __future__ import annotations
@@ -59,16 +61,14 @@ from typing import Any, Protocol
 import numpy as np
 import qpsolvers
 
+from comet_opt.core.errors import SolverNotFound
 from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError
 
 from .programs import Stage, StageOutcome, run_stages, zone_violation
 
-__all__ = ["QP_BACKENDS", "BACKEND_OPTIONS", "HalfspaceQpSettings", "ZoneOption", "StageQp",
+__all__ = ["BACKEND_OPTIONS", "qpsolvers_backend", "HalfspaceQpSettings", "ZoneOption", "StageQp",
            "QpAnswer", "QpsolversBackend", "solve", "stage_qp", "solve_stage", "polygon_feasible",
            "unconstrained_feasible"]
-
-#: The qpsolvers backends a ``qp-<name>`` solver is registered for, when installed.
-QP_BACKENDS = ("daqp", "quadprog", "osqp", "clarabel", "piqp", "proxqp", "highs")
 
 #: Accuracy settings per backend (NOTES.md: osqp's default eps 1e-3 and ProxQP without the
 #: duality-gap check return wrong answers on small 2-D QPs).
@@ -93,7 +93,7 @@ class HalfspaceQpSettings:
     Attributes
     ----------
     backend : str
-        A qpsolvers backend name, or ``"osqp-direct"``.
+        A qpsolvers backend name (or ``"osqp-direct"`` with that module's factory).
     disk : {"outer", "inner"}
         Circumscribed (relaxation) or inscribed polygon for ``|u| <= r``.
     disk_sides : int
@@ -463,47 +463,28 @@ def solve_stage(problem: DeviationProblem, stage: Stage, settings: HalfspaceQpSe
                         count["iterations"], count["backend_time"], extras)
 
 
-def _backend_factory(settings: HalfspaceQpSettings) -> Callable[[StageQp], QpBackend]:
-    if settings.backend == "osqp-direct":
-        from comet_opt.solvers.qp_osqp_direct import OsqpDirectBackend
-
-        return lambda qp: OsqpDirectBackend(qp, settings.options)
+def qpsolvers_backend(settings: HalfspaceQpSettings) -> Callable[[StageQp], QpBackend]:
+    """The factory of :class:`QpsolversBackend` for ``settings.backend`` (one level of
+    dispatch: qpsolvers' own ``solve_problem(..., solver=name)``)."""
     if settings.backend not in qpsolvers.available_solvers:
-        from comet_opt.core.problem import SolverNotFound
-
         raise SolverNotFound(f"qpsolvers backend {settings.backend!r} is not installed; "
                              f"available: {', '.join(qpsolvers.available_solvers)}")
     return lambda qp: QpsolversBackend(qp, settings.backend, settings.options)
 
 
-def solve(problem: DeviationProblem, **settings) -> DeviationResult:
+def solve(problem: DeviationProblem, *,
+          backend_factory: Callable[[HalfspaceQpSettings], Callable[[StageQp], QpBackend]]
+          | None = None, **settings) -> DeviationResult:
     """Solve the half-space QP variant of ``problem`` (see the module docstring).
 
-    Keyword arguments are :class:`HalfspaceQpSettings` fields.
+    Keyword arguments are :class:`HalfspaceQpSettings` fields; ``backend_factory`` builds the
+    per-stage QP backend from the settings (default :func:`qpsolvers_backend`; the direct osqp
+    backend of :mod:`.qp_osqp_direct` passes its own).
     """
     s = HalfspaceQpSettings(**settings)
-    factory = _backend_factory(s)
+    factory = (qpsolvers_backend if backend_factory is None else backend_factory)(s)
     return run_stages(problem, f"qp-{s.backend}",
                       lambda st: solve_stage(problem, st, s, factory), on_circle=False,
                       extras={"formulation": "halfspace-qp", "variant": True,
                               "disk": s.disk, "disk_sides": s.disk_sides, "interior": False,
                               "speed_scale": 1.0})
-
-
-def _make(backend: str):
-    def solve_backend(problem: DeviationProblem, **settings) -> DeviationResult:
-        return solve(problem, **{**settings, "backend": backend})
-
-    solve_backend.__name__ = f"solve_{backend}"
-    solve_backend.__doc__ = f":func:`solve` with the qpsolvers backend ``{backend}``."
-    return solve_backend
-
-
-solve_daqp = _make("daqp")
-solve_quadprog = _make("quadprog")
-solve_osqp = _make("osqp")
-solve_clarabel = _make("clarabel")
-solve_piqp = _make("piqp")
-solve_proxqp = _make("proxqp")
-solve_highs = _make("highs")
-

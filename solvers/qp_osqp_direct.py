@@ -23,7 +23,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from .halfspace_qp import QpAnswer, StageQp, solve, unconstrained_feasible
+from .halfspace_qp import HalfspaceQpSettings, QpAnswer, StageQp, solve, unconstrained_feasible
 
 __all__ = ["OSQP_SETTINGS", "OsqpDirectBackend", "solve_osqp_direct"]
 
@@ -98,8 +98,12 @@ class OsqpDirectBackend:
         return QpAnswer("failed", None, it, dt, f"osqp: {res.info.status}")
 
 
+def _factory(settings: HalfspaceQpSettings):
+    return lambda qp: OsqpDirectBackend(qp, settings.options)
+
+
 def solve_osqp_direct(problem, **settings):
     """:func:`.halfspace_qp.solve` with the direct osqp backend."""
-    return solve(problem, **{**settings, "backend": "osqp-direct"})
+    return solve(problem, backend_factory=_factory, **{**settings, "backend": "osqp-direct"})
 
 

@@ -176,6 +176,8 @@ def test_profiles_map_settings_per_family():
     assert family_of("exact") == "exact" and family_of("miqcp") == "global"
     assert family_of("mpc:fatrop") == "mpc" and family_of("torch-batched") == "batched"
     assert family_of("qp-osqp") == "qp" and family_of("nlp-sqp") == "nlp"
+    # declared, not matched by substring: an unknown 'qp-scip' is not the global SCIP program
+    assert family_of("qp-scip") == "other" and family_of("no-such-solver") == "other"
     assert settings_for(PROFILES["default"], "miqcp") == {}
 
     def takes_gap(problem, gap=0.0):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comet_opt.bench.mpc_cases import build_mpc_set, mpc_backend_names
+from comet_opt.bench.mpc_cases import mpc_backend_names
 from comet_opt.bench.runner import ResultsFile, run_benchmark
-from comet_opt.bench.testsets import load_testset, save_testset
+from comet_opt.bench.testsets import build_mpc_set, load_testset, save_testset
 
 
 @pytest.fixture(scope="module")

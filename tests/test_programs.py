@@ -19,9 +19,15 @@ BIG = [[-3, -3], [3, -3], [3, 3], [-3, 3]]
 
 
 def test_every_backend_is_registered():
+    import qpsolvers
+
+    # the QP backends come from one table: whatever qpsolvers can drive here
     expected = {"miqcp", "nlp-ipopt", "nlp-fatrop", "nlp-sqp", "qp-osqp-direct"} | {
-        f"qp-{b}" for b in ("daqp", "quadprog", "osqp", "clarabel", "piqp", "proxqp", "highs")}
+        f"qp-{b}" for b in qpsolvers.available_solvers}
     assert expected <= set(PROGRAMS)
+    # the [qp] extra brings these seven (CI installs it)
+    assert {f"qp-{b}" for b in ("daqp", "quadprog", "osqp", "clarabel", "piqp", "proxqp",
+                                "highs")} <= set(PROGRAMS)
 
 
 def _p(zones, cohesions=None, goal=(5.0, 0.0), constraint="endpoint", **kw):

@@ -76,7 +76,7 @@ def _liar(problem, **settings):
 def test_verify_exits_nonzero_when_a_claimed_optimum_is_refuted(monkeypatch, capsys, tmp_path):
     from comet_opt import solvers
 
-    monkeypatch.setattr(solvers, "_REGISTRY", dict(solvers._REGISTRY))   # undone after the test
+    monkeypatch.setattr(solvers, "_USER", dict(solvers._USER))   # undone after the test
     solvers.register_solver("liar", __name__, "_liar")
     rc = main(["verify", "--n", "6", "--scenes", "0", "--solvers", "liar",
                "--out", str(tmp_path)])

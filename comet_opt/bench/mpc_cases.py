@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MPCCase", "capture_mpc_cases", "build_mpc_set", "mpc_backend_names", "mpc_rows",
+__all__ = ["MPCCase", "capture_mpc_cases", "mpc_backend_names", "mpc_rows",
            "CAPTURE_SETTINGS"]
 
 #: MPC settings shared by the capture and every measured backend (compile-time shape).
@@ -79,17 +79,6 @@ class MPCCase:
         U = np.zeros_like(self.U_guess)
         X = np.vstack([self.x0[None], np.asarray(rollout(self.x0, U.T)).T])
         return StageProblem(self.x0.copy(), self.REF, self.ZP, X, U)
-
-
-def build_mpc_set(n: int, seed: int = 0, peds: int = 20, every: int = 5,
-                  name: str = "mpc"):
-    """The named ``mpc`` test set: ``n`` stage problems captured from simulation runs."""
-    from .testsets import TestSet
-
-    cases, dropped, meta = capture_mpc_cases(n, seed, peds, every)
-    return TestSet(name, cases, {"generator": "comet_opt.bench.mpc_cases", **meta,
-                                 "scenario": "corridor", "peds": peds, "seed": seed,
-                                 "every": every, "dropped_without_reference": dropped})
 
 
 def mpc_backend_names() -> list[str]:

@@ -28,9 +28,23 @@ from .metrics import SHIFT, performance_profile, time_stats
 
 __all__ = ["machine_info", "summarise", "write_report", "SolverSummary"]
 
-_PACKAGES = ("comet-opt", "numpy", "scipy", "shapely", "casadi", "osqp", "qpsolvers", "daqp",
-             "quadprog", "clarabel", "piqp", "proxsuite", "highspy", "PySCIPOpt", "torch",
-             "dask", "distributed")
+
+
+def _packages() -> list[str]:
+    """comet-opt and every dependency it declares (core and extras: the solver backends among
+    them), read from the installed distribution's metadata (one list: pyproject.toml)."""
+    import re
+
+    try:
+        reqs = metadata.requires("comet-opt") or []
+    except metadata.PackageNotFoundError:
+        reqs = []
+    names = ["comet-opt"]
+    for r in reqs:
+        m = re.match(r"[A-Za-z0-9_.\-]+", r)
+        if m and m.group(0) not in names:
+            names.append(m.group(0))
+    return names
 
 
 def machine_info() -> dict[str, Any]:
@@ -44,7 +58,7 @@ def machine_info() -> dict[str, Any]:
     except OSError:
         pass
     versions = {}
-    for p in _PACKAGES:
+    for p in _packages():
         try:
             versions[p] = metadata.version(p)
         except metadata.PackageNotFoundError:

@@ -45,6 +45,7 @@ import numpy as np
 from comet_opt.core.problem import DeviationProblem, Zone
 
 __all__ = [
+    "build_mpc_set",
     "DeviationCase", "DEVIATION_FAMILIES", "TestSet", "deviation_cases", "load_testset",
     "save_testset", "NAMED_SETS", "build_named_set",
 ]
@@ -171,6 +172,17 @@ def load_testset(path: str | Path) -> TestSet:
     if len(set(names)) != len(names):
         raise UsageError(f"{path}: case names must be unique")
     return TestSet(name, cases, meta)
+
+
+def build_mpc_set(n: int, seed: int = 0, peds: int = 20, every: int = 5,
+                  name: str = "mpc"):
+    """The named ``mpc`` test set: ``n`` stage problems captured from simulation runs."""
+    from .mpc_cases import capture_mpc_cases
+
+    cases, dropped, meta = capture_mpc_cases(n, seed, peds, every)
+    return TestSet(name, cases, {"generator": "comet_opt.bench.mpc_cases", **meta,
+                                 "scenario": "corridor", "peds": peds, "seed": seed,
+                                 "every": every, "dropped_without_reference": dropped})
 
 
 # --------------------------------------------------------------------------- generators

@@ -110,24 +110,20 @@ def get_profile(name: str) -> Profile:
 def family_of(solver: str) -> str:
     """The settings family of a registered deviation solver or an MPC backend name.
 
-    ``exact``; ``batched`` (numpy/torch batched exact); ``global`` (MIQCP/SCIP); ``nlp``
-    (casadi: ipopt, fatrop, sqpmethod); ``qp`` (half-space QPs, any backend); ``mpc:*`` names
-    are MPC backends; anything else is ``other`` (run with no settings).
+    The family each solver *declares* in the registry (:func:`comet_opt.solvers.solver_family`:
+    ``exact``, ``batched``, ``global``, ``nlp``, ``qp``, ``other``), never guessed from the
+    name; ``mpc:*`` names are MPC backends (``mpc``); an unregistered name is ``other`` (run
+    with no settings).
     """
-    s = solver.lower()
-    if s.startswith("mpc:"):
+    if solver.startswith("mpc:"):
         return "mpc"
-    if s == "exact":
-        return "exact"
-    if "batched" in s or "torch" in s:
-        return "batched"
-    if any(k in s for k in ("miqcp", "global", "scip")):
-        return "global"
-    if s.startswith("qp") or "halfspace" in s:       # before "nlp": "qp-osqp" holds "sqp"
-        return "qp"
-    if s.startswith(("nlp", "smooth")):
-        return "nlp"
-    return "other"
+    from comet_opt.core.errors import SolverNotFound
+    from comet_opt.solvers import solver_family
+
+    try:
+        return solver_family(solver)
+    except SolverNotFound:
+        return "other"
 
 
 def settings_for(profile: Profile, solver: str,

@@ -62,8 +62,13 @@ def add_arguments(parser) -> None:
 
 
 def _load_sets(args, out: Path):
-    from comet_opt.bench.mpc_cases import build_mpc_set
-    from comet_opt.bench.testsets import NAMED_SETS, build_named_set, load_testset, save_testset
+    from comet_opt.bench.testsets import (
+        NAMED_SETS,
+        build_mpc_set,
+        build_named_set,
+        load_testset,
+        save_testset,
+    )
 
     names = args.sets or ["deviation", "mpc"]
     sets = []

@@ -23,6 +23,7 @@ from .types import wrap_angle
 __all__ = [
     "CometOptError", "ProblemError", "SolverError", "SolverNotFound",
     "Zone", "DeviationProblem", "DeviationResult", "MODES", "ZONE_KINDS", "wrap_angle",
+    "inflation_polygon", "inflate",
 ]
 
 MODES = ("free", "avoid", "fallback", "infeasible")
@@ -327,3 +328,29 @@ class DeviationResult:
             "zone": None if self.zone is None else int(self.zone),
             "objective": None if self.objective is None else float(self.objective),
         }
+
+
+# -- inflation (SPEC §5) -----------------------------------------------------------------
+
+def inflation_polygon(params) -> np.ndarray:
+    """Regular ``m``-gon circumscribing the circle of radius ``inflation`` (SPEC §5).
+
+    ``params`` is any object with ``inflation`` (m) and ``inflation_sides``
+    (:class:`~comet_opt.core.params.CometParams`); the vertices lie at angles
+    ``(2k+1) pi / m`` in the world frame.
+    """
+    m = params.inflation_sides
+    R = params.inflation / math.cos(math.pi / m)
+    a = (2 * np.arange(m) + 1) * math.pi / m
+    return np.stack([R * np.cos(a), R * np.sin(a)], axis=1)
+
+
+def inflate(points: np.ndarray, params, cohesion: float | None = None,
+            kind: str = "", members: Sequence[int] = (),
+            velocity: np.ndarray | None = None) -> Zone:
+    """Minkowski sum of the convex hull of ``points`` with the inflation polygon, as a Zone
+    (``kind``, ``members`` and ``velocity`` as :class:`~comet_opt.core.problem.Zone`)."""
+    P = np.asarray(points, float).reshape(-1, 2)
+    if params.inflation > 0:
+        P = (P[:, None, :] + inflation_polygon(params)[None]).reshape(-1, 2)
+    return Zone(P, cohesion, kind, tuple(members), velocity)

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from comet_opt.core.params import CometParams
-from comet_opt.core.problem import Zone
+from comet_opt.core.problem import Zone, inflate, inflation_polygon
 from comet_opt.core.types import Group, Person, RobotState
 
 __all__ = ["to_robot_frame", "rotate_to_robot_frame", "freezing_rule", "in_sensing_box",
@@ -101,25 +101,6 @@ def predict_group(group: Group, t_h: float) -> np.ndarray:
 def predict_people(people: Sequence[Person], t_h: float) -> np.ndarray:
     """Frozone: each person moves with their own velocity for ``t_h``."""
     return np.array([p.position + p.velocity * t_h for p in people]).reshape(-1, 2)
-
-
-def inflation_polygon(params: CometParams) -> np.ndarray:
-    """Regular ``m``-gon circumscribing the circle of radius ``inflation`` (SPEC §5)."""
-    m = params.inflation_sides
-    R = params.inflation / math.cos(math.pi / m)
-    a = (2 * np.arange(m) + 1) * math.pi / m
-    return np.stack([R * np.cos(a), R * np.sin(a)], axis=1)
-
-
-def inflate(points: np.ndarray, params: CometParams, cohesion: float | None = None,
-            kind: str = "", members: Sequence[int] = (),
-            velocity: np.ndarray | None = None) -> Zone:
-    """Minkowski sum of the convex hull of ``points`` with the inflation polygon, as a Zone
-    (``kind``, ``members`` and ``velocity`` as :class:`~comet_opt.core.problem.Zone`)."""
-    P = np.asarray(points, float).reshape(-1, 2)
-    if params.inflation > 0:
-        P = (P[:, None, :] + inflation_polygon(params)[None]).reshape(-1, 2)
-    return Zone(P, cohesion, kind, tuple(members), velocity)
 
 
 def group_zone(group: Group, params: CometParams, cohesion: float | None = None) -> Zone:
