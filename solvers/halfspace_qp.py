@@ -339,128 +339,154 @@ def _score(problem: DeviationProblem, option: ZoneOption, u: np.ndarray) -> floa
     return float(np.min(option.h - option.G @ u))
 
 
-def solve_stage(problem: DeviationProblem, stage: Stage, settings: HalfspaceQpSettings,
-                backend: Callable[[StageQp], QpBackend]) -> StageOutcome:
-    """Solve one stage of the variant with the selection of ``settings``."""
-    t0 = time.perf_counter()
-    qp = stage_qp(problem, stage, settings)
-    solve_qp = backend(qp)
-    c = problem.position
-    tol = settings.tol
-    count = {"qps": 0, "iterations": 0, "failed": 0, "backend_time": 0.0}
-    messages: list[str] = []
+class _StageRun:
+    """The QPs of one stage: each solve counted and its answer checked independently of the
+    backend (rows at the returned point, infeasibility claims by polygon clipping)."""
 
-    def run(choice, x0=None):
+    def __init__(self, problem: DeviationProblem, qp: StageQp, settings: HalfspaceQpSettings,
+                 solve_qp: QpBackend) -> None:
+        self.problem, self.qp, self.settings, self.solve_qp = problem, qp, settings, solve_qp
+        self.count = {"qps": 0, "iterations": 0, "failed": 0, "backend_time": 0.0}
+        self.messages: list[str] = []
+
+    def run(self, choice: dict[int, int], x0: np.ndarray | None = None) -> QpAnswer:
+        qp, tol = self.qp, self.settings.tol
         try:
-            ans = solve_qp(choice, x0)
+            ans = self.solve_qp(choice, x0)
         except Exception as exc:  # noqa: BLE001 - a backend error is a failed QP
             ans = QpAnswer("failed", message=f"{type(exc).__name__}: {exc}")
-        count["qps"] += 1
-        count["iterations"] += ans.iterations or 0
-        count["backend_time"] += ans.time
+        self.count["qps"] += 1
+        self.count["iterations"] += ans.iterations or 0
+        self.count["backend_time"] += ans.time
         if ans.status == "solved":
             G, h = qp.rows(choice)
-            if float(np.max(G @ ans.x - h)) > tol * max(1.0, problem.scale):
+            if float(np.max(G @ ans.x - h)) > tol * max(1.0, self.problem.scale):
                 ans = QpAnswer("failed", None, ans.iterations, ans.time,
                                "point violates the QP's rows")
-        elif (ans.status == "infeasible" and settings.confirm_infeasible
-              and polygon_feasible(*qp.rows(choice), settings.disk_sides, tol)):
+        elif (ans.status == "infeasible" and self.settings.confirm_infeasible
+              and polygon_feasible(*qp.rows(choice), self.settings.disk_sides, tol)):
             ans = QpAnswer("failed", None, ans.iterations, ans.time,
                            "infeasibility claim refuted by polygon clipping")
         if ans.status == "failed":
-            count["failed"] += 1
-            if ans.message and len(messages) < 3:
-                messages.append(ans.message)
+            self.count["failed"] += 1
+            if ans.message and len(self.messages) < 3:
+                self.messages.append(ans.message)
         return ans
 
-    def value(u):
-        return float(np.sum((u - (problem.goal - c)) ** 2))
+    def value(self, u: np.ndarray) -> float:
+        """The objective ``|u - (g - c)|^2``."""
+        return float(np.sum((u - (self.problem.goal - self.problem.position)) ** 2))
 
-    def worst_zone(u, choice):
-        worst, pos_w = tol, None
-        for pos, k in enumerate(qp.zones):
+    def worst_zone(self, u: np.ndarray, choice: dict[int, int]) -> int | None:
+        """The unchosen zone (position in ``qp.zones``) that ``u`` violates most, if any."""
+        worst, pos_w = self.settings.tol, None
+        for pos, k in enumerate(self.qp.zones):
             if pos in choice:
                 continue
-            v = zone_violation(problem, k, c + u)
+            v = zone_violation(self.problem, k, self.problem.position + u)
             if v > worst:
                 worst, pos_w = v, pos
         return pos_w
 
+    # -- selections (module docstring); each returns (best, complete, hit the QP limit) ------
+    def exhaustive(self):
+        best = None                                    # (value, u, choice)
+        for combo in itertools.product(*[range(len(o)) for o in self.qp.options]):
+            choice = dict(enumerate(combo))
+            ans = self.run(choice)
+            if ans.status == "solved" and (best is None or self.value(ans.x) < best[0] - 1e-15):
+                best = (self.value(ans.x), ans.x, choice)
+        return best, True, False
+
+    def goal(self):
+        problem = self.problem
+        d = problem.goal - problem.position
+        nd = float(np.hypot(*d))
+        u0 = d / nd * problem.radius if nd > 0 else np.zeros(2)
+        choice = {pos: int(np.argmax([_score(problem, o, u0) for o in opts]))
+                  for pos, opts in enumerate(self.qp.options)}
+        ans = self.run(choice)
+        best = (self.value(ans.x), ans.x, choice) if ans.status == "solved" else None
+        return best, False, False
+
+    def branch(self):
+        """Disjunctive branch-and-bound: the QP bounds its whole subtree."""
+        best = None
+        stack: list[tuple[dict[int, int], np.ndarray | None]] = [({}, None)]
+        while stack:
+            if self.count["qps"] >= self.settings.max_qps:
+                return best, True, True
+            choice, x0 = stack.pop()
+            ans = self.run(choice, x0)
+            if ans.status != "solved":
+                continue
+            val = self.value(ans.x)
+            if best is not None and val >= best[0] - 1e-12:
+                continue
+            pos = self.worst_zone(ans.x, choice)
+            if pos is None:
+                best = (val, ans.x, choice)
+                continue
+            order = sorted(range(len(self.qp.options[pos])),
+                           key=lambda j, p=pos, x=ans.x: _score(self.problem,
+                                                                self.qp.options[p][j], x))
+            for j in order:                        # most promising option popped first
+                stack.append(({**choice, pos: j}, ans.x))
+        return best, True, False
+
+    def outcome(self, best, complete: bool, limit: bool, selection: str, n_comb: int,
+                t0: float) -> StageOutcome:
+        """The stage's :class:`StageOutcome` from the best point found (if any)."""
+        problem, qp, tol, count = self.problem, self.qp, self.settings.tol, self.count
+        extras: dict[str, Any] = {"selection_method": selection, "combinations": n_comb,
+                                  "qp_solves": count["qps"], "qp_failures": count["failed"]}
+        if self.messages:
+            extras["message"] = "; ".join(self.messages)
+        dt = time.perf_counter() - t0
+        if best is not None:
+            u = best[1]
+            nu = float(np.hypot(*u))
+            extras.update({
+                "selection": {int(qp.zones[pos]): qp.options[pos][j].label
+                              for pos, j in sorted(best[2].items())},
+                "interior": bool(nu < problem.radius * (1 - 1e-9) - tol),
+                "speed_scale": nu / problem.radius,
+                "disk_excess": max(0.0, nu - problem.radius),
+            })
+            status = "optimal" if complete and not count["failed"] and not limit else "feasible"
+            if limit:
+                status = "iteration_limit"
+            return StageOutcome(status, problem.position + u, count["iterations"],
+                                count["backend_time"], extras)
+        if limit:
+            return StageOutcome("iteration_limit", None, count["iterations"], dt, extras)
+        if count["failed"]:
+            return StageOutcome("numerical_error", None, count["iterations"], dt, extras)
+        return StageOutcome("infeasible" if complete else "local_infeasible", None,
+                            count["iterations"], count["backend_time"], extras)
+
+
+def solve_stage(problem: DeviationProblem, stage: Stage, settings: HalfspaceQpSettings,
+                backend: Callable[[StageQp], QpBackend]) -> StageOutcome:
+    """Solve one stage of the variant with the selection of ``settings``.
+
+    A combination's point must also clear the zones without a chosen option (``branch``
+    checks that itself; ``exhaustive`` and ``goal`` choose one option for every zone).
+    """
+    t0 = time.perf_counter()
+    qp = stage_qp(problem, stage, settings)
+    run = _StageRun(problem, qp, settings, backend(qp))
     n_comb = math.prod(len(o) for o in qp.options)
     selection = settings.selection
     if selection == "auto":
         selection = "exhaustive" if n_comb <= settings.max_combinations else "branch"
     if selection == "exhaustive" and n_comb > settings.max_combinations:
         selection = "branch"
-    best = None                                    # (value, u, choice)
-    complete = True
-    limit = False
-    if any(len(o) == 0 for o in qp.options):
-        pass                                       # some zone cannot be avoided in the disk
-    elif selection == "exhaustive":
-        for combo in itertools.product(*[range(len(o)) for o in qp.options]):
-            choice = dict(enumerate(combo))
-            ans = run(choice)
-            if ans.status == "solved" and (best is None or value(ans.x) < best[0] - 1e-15):
-                best = (value(ans.x), ans.x, choice)
-    elif selection == "goal":
-        complete = False
-        d = problem.goal - c
-        nd = float(np.hypot(*d))
-        u0 = d / nd * problem.radius if nd > 0 else np.zeros(2)
-        choice = {pos: int(np.argmax([_score(problem, o, u0) for o in opts]))
-                  for pos, opts in enumerate(qp.options)}
-        ans = run(choice)
-        if ans.status == "solved":
-            best = (value(ans.x), ans.x, choice)
-    else:                                          # disjunctive branch-and-bound
-        stack: list[tuple[dict[int, int], np.ndarray | None]] = [({}, None)]
-        while stack:
-            if count["qps"] >= settings.max_qps:
-                limit = True
-                break
-            choice, x0 = stack.pop()
-            ans = run(choice, x0)
-            if ans.status != "solved":
-                continue
-            val = value(ans.x)
-            if best is not None and val >= best[0] - 1e-12:
-                continue                           # the QP bounds its whole subtree
-            pos = worst_zone(ans.x, choice)
-            if pos is None:
-                best = (val, ans.x, choice)
-                continue
-            order = sorted(range(len(qp.options[pos])),
-                           key=lambda j: _score(problem, qp.options[pos][j], ans.x))
-            for j in order:                        # most promising option popped first
-                stack.append(({**choice, pos: j}, ans.x))
-    # a combination's point must also clear the zones without a chosen option (branch checks
-    # that itself; exhaustive and goal choose one option for every zone, so they do too)
-    extras: dict[str, Any] = {"selection_method": selection, "combinations": n_comb,
-                              "qp_solves": count["qps"], "qp_failures": count["failed"]}
-    if messages:
-        extras["message"] = "; ".join(messages)
-    dt = time.perf_counter() - t0
-    if best is not None:
-        u = best[1]
-        nu = float(np.hypot(*u))
-        extras.update({
-            "selection": {int(qp.zones[pos]): qp.options[pos][j].label
-                          for pos, j in sorted(best[2].items())},
-            "interior": bool(nu < problem.radius * (1 - 1e-9) - tol),
-            "speed_scale": nu / problem.radius,
-            "disk_excess": max(0.0, nu - problem.radius),
-        })
-        status = "optimal" if complete and not count["failed"] and not limit else "feasible"
-        if limit:
-            status = "iteration_limit"
-        return StageOutcome(status, c + u, count["iterations"], count["backend_time"], extras)
-    if limit:
-        return StageOutcome("iteration_limit", None, count["iterations"], dt, extras)
-    if count["failed"]:
-        return StageOutcome("numerical_error", None, count["iterations"], dt, extras)
-    return StageOutcome("infeasible" if complete else "local_infeasible", None,
-                        count["iterations"], count["backend_time"], extras)
+    if any(len(o) == 0 for o in qp.options):      # some zone cannot be avoided in the disk
+        best, complete, limit = None, True, False
+    else:
+        best, complete, limit = getattr(run, selection)()
+    return run.outcome(best, complete, limit, selection, n_comb, t0)
 
 
 def qpsolvers_backend(settings: HalfspaceQpSettings) -> Callable[[StageQp], QpBackend]:

@@ -635,18 +635,10 @@ def write_realsense_recording(path: str | Path, frames, depth_units: float = 0.0
     Returns the number of frames written. Raises :class:`RealSenseError` if the recording does
     not hold every frame on both streams (the SDK's writer dropped some).
     """
-    import sqlite3
     import time
 
     rs = _import_realsense()
-    path = Path(path)
-    if path.suffix != ".db3":
-        raise ValueError(f"realsense recording: {path} must end in .db3")
-    if not (depth_units > 0 and math.isfinite(depth_units)):
-        raise ValueError(f"depth_units: must be > 0, got {depth_units}")
-    if int(depth_decimation) != depth_decimation or depth_decimation < 1:
-        raise ValueError(f"depth_decimation: must be a positive integer, got {depth_decimation}")
-    n_dec = int(depth_decimation)
+    path, n_dec = _check_recording_args(path, depth_units, depth_decimation)
     if path.exists():
         path.unlink()
     pace = realtime or compress
@@ -655,32 +647,7 @@ def write_realsense_recording(path: str | Path, frames, depth_units: float = 0.0
     if first is None:
         raise ValueError("realsense recording: no frames")
     K = first.intrinsics
-
-    def video_stream(kind, uid, fmt, bpp, w, h, fx, fy, cx, cy, fps):
-        intr = rs.intrinsics()
-        intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy = w, h, fx, fy, cx, cy
-        intr.model, intr.coeffs = rs.distortion.none, [0.0] * 5
-        vs = rs.video_stream()
-        vs.type, vs.index, vs.uid, vs.width, vs.height = kind, 0, uid, w, h
-        vs.fps, vs.bpp, vs.fmt, vs.intrinsics = fps, bpp, fmt, intr
-        return vs
-
-    dev = rs.software_device()
-    dev.register_info(rs.camera_info.name, name)
-    dev.register_info(rs.camera_info.serial_number, "0")
-    depth_sensor, color_sensor = dev.add_sensor("Depth"), dev.add_sensor("Color")
-    depth_sensor.add_read_only_option(rs.option.depth_units, float(depth_units))
-    fps = 30  # nominal stream rate; the frames' timestamps are what is replayed
-    dw, dh = -(-K.width // n_dec), -(-K.height // n_dec)
-    depth_profile = depth_sensor.add_video_stream(video_stream(
-        rs.stream.depth, 0, rs.format.z16, 2, dw, dh, K.fx / n_dec, K.fy / n_dec,
-        K.cx / n_dec, K.cy / n_dec, fps)).as_video_stream_profile()
-    color_profile = color_sensor.add_video_stream(video_stream(
-        rs.stream.color, 1, rs.format.bgr8, 3, K.width, K.height, K.fx, K.fy, K.cx, K.cy,
-        fps)).as_video_stream_profile()
-    identity = rs.extrinsics()
-    identity.rotation, identity.translation = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], [0.0] * 3
-    depth_profile.register_extrinsics_to(color_profile, identity)
+    dev, streams = _software_camera(rs, K, depth_units, n_dec, name)
     recorder = rs.recorder(str(path), dev, bool(compress))
     sensors = recorder.query_sensors()
     for sensor in sensors:
@@ -698,34 +665,94 @@ def write_realsense_recording(path: str | Path, frames, depth_units: float = 0.0
                     t_wall, t_frame = time.perf_counter(), frame.timestamp
                 delay = (frame.timestamp - t_frame) - (time.perf_counter() - t_wall)
                 time.sleep(max(delay, 0.0))
-            counts = np.clip(np.round(frame.depth[::n_dec, ::n_dec] / depth_units), 0, 65535)
-            for sensor, profile, bpp, pixels in (
-                    (depth_sensor, depth_profile, 2, counts.astype(np.uint16)),
-                    (color_sensor, color_profile, 3, np.ascontiguousarray(frame.color))):
-                sw = rs.software_video_frame()
-                sw.pixels, sw.bpp, sw.stride = pixels, bpp, pixels.shape[1] * bpp
-                sw.timestamp = frame.timestamp * 1e3
-                sw.domain = rs.timestamp_domain.hardware_clock
-                sw.frame_number, sw.profile = n, profile
-                if bpp == 2:
-                    sw.depth_units = float(depth_units)
-                sensor.on_video_frame(sw)
+            _push_frame(rs, streams, frame, n, depth_units, n_dec)
         n += 1
     finally:
         for sensor in sensors:
             sensor.stop()
             sensor.close()
         # the file is finished when the last reference to the recorder (its sensors) goes
-        del sensor, sensors, recorder
-    with sqlite3.connect(path) as db:
-        rows = db.execute("SELECT t.name, COUNT(*) FROM messages m JOIN topics t "
-                          "ON t.id = m.topic_id WHERE t.name LIKE '%/image/data%' "
-                          "GROUP BY t.name").fetchall()
-    written = {name: count for name, count in rows}
+        del sensor, sensors, recorder, streams, dev
+    written = _recorded_image_counts(path)
     if len(written) != 2 or any(count != n for count in written.values()):
         raise RealSenseError(f"realsense recording {path}: the SDK wrote {written} of {n} "
                              "frames per stream (pace the writer: realtime=True)")
     return n
+
+
+def _check_recording_args(path, depth_units: float, depth_decimation: int
+                          ) -> tuple[Path, int]:
+    """The output path (``.db3``) and the depth decimation, validated."""
+    path = Path(path)
+    if path.suffix != ".db3":
+        raise ValueError(f"realsense recording: {path} must end in .db3")
+    if not (depth_units > 0 and math.isfinite(depth_units)):
+        raise ValueError(f"depth_units: must be > 0, got {depth_units}")
+    if int(depth_decimation) != depth_decimation or depth_decimation < 1:
+        raise ValueError(f"depth_decimation: must be a positive integer, got {depth_decimation}")
+    return path, int(depth_decimation)
+
+
+def _video_stream(rs, kind, uid, fmt, bpp, w, h, fx, fy, cx, cy, fps):
+    """An ``rs.video_stream`` with pinhole intrinsics and no distortion."""
+    intr = rs.intrinsics()
+    intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy = w, h, fx, fy, cx, cy
+    intr.model, intr.coeffs = rs.distortion.none, [0.0] * 5
+    vs = rs.video_stream()
+    vs.type, vs.index, vs.uid, vs.width, vs.height = kind, 0, uid, w, h
+    vs.fps, vs.bpp, vs.fmt, vs.intrinsics = fps, bpp, fmt, intr
+    return vs
+
+
+def _software_camera(rs, K, depth_units: float, n_dec: int, name: str):
+    """A ``rs.software_device`` with a depth (``z16``, ``depth_units``) and a colour
+    (``bgr8``) sensor of intrinsics ``K`` (depth decimated by ``n_dec``) and an identity
+    extrinsic. Returns the device and ``((sensor, profile, bytes per pixel), ...)`` for depth
+    and colour."""
+    dev = rs.software_device()
+    dev.register_info(rs.camera_info.name, name)
+    dev.register_info(rs.camera_info.serial_number, "0")
+    depth_sensor, color_sensor = dev.add_sensor("Depth"), dev.add_sensor("Color")
+    depth_sensor.add_read_only_option(rs.option.depth_units, float(depth_units))
+    fps = 30  # nominal stream rate; the frames' timestamps are what is replayed
+    dw, dh = -(-K.width // n_dec), -(-K.height // n_dec)
+    depth_profile = depth_sensor.add_video_stream(_video_stream(
+        rs, rs.stream.depth, 0, rs.format.z16, 2, dw, dh, K.fx / n_dec, K.fy / n_dec,
+        K.cx / n_dec, K.cy / n_dec, fps)).as_video_stream_profile()
+    color_profile = color_sensor.add_video_stream(_video_stream(
+        rs, rs.stream.color, 1, rs.format.bgr8, 3, K.width, K.height, K.fx, K.fy, K.cx, K.cy,
+        fps)).as_video_stream_profile()
+    identity = rs.extrinsics()
+    identity.rotation, identity.translation = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], [0.0] * 3
+    depth_profile.register_extrinsics_to(color_profile, identity)
+    return dev, ((depth_sensor, depth_profile, 2), (color_sensor, color_profile, 3))
+
+
+def _push_frame(rs, streams, frame, n: int, depth_units: float, n_dec: int) -> None:
+    """Push frame ``n`` to both software sensors (timestamp in ms, hardware clock)."""
+    counts = np.clip(np.round(frame.depth[::n_dec, ::n_dec] / depth_units), 0, 65535)
+    pixels_of = {2: counts.astype(np.uint16), 3: np.ascontiguousarray(frame.color)}
+    for sensor, profile, bpp in streams:
+        pixels = pixels_of[bpp]
+        sw = rs.software_video_frame()
+        sw.pixels, sw.bpp, sw.stride = pixels, bpp, pixels.shape[1] * bpp
+        sw.timestamp = frame.timestamp * 1e3
+        sw.domain = rs.timestamp_domain.hardware_clock
+        sw.frame_number, sw.profile = n, profile
+        if bpp == 2:
+            sw.depth_units = float(depth_units)
+        sensor.on_video_frame(sw)
+
+
+def _recorded_image_counts(path: Path) -> dict[str, int]:
+    """Image messages per topic in a finished ``.db3`` recording."""
+    import sqlite3
+
+    with sqlite3.connect(path) as db:
+        rows = db.execute("SELECT t.name, COUNT(*) FROM messages m JOIN topics t "
+                          "ON t.id = m.topic_id WHERE t.name LIKE '%/image/data%' "
+                          "GROUP BY t.name").fetchall()
+    return {name: count for name, count in rows}
 
 
 def is_realsense_recording(path: str | Path) -> bool:
