@@ -2,7 +2,8 @@
 
 :class:`MPCController` turns an :class:`MPCObservation` (robot state, goal, the CoMet
 :class:`~comet_opt.core.problem.DeviationResult` and the freezing zones over the horizon)
-into a :class:`Command` ``(v, omega)`` with :meth:`MPCController.step`. The optimal control
+into an :class:`MPCResult` (the command ``(v, omega)`` and the plan) with
+:meth:`MPCController.step`. The optimal control
 problem (state ``(x, y, theta, v, omega)`` plus the previous control, accelerations as controls,
 profile bounds, cost and zone constraints) is documented in :mod:`comet_opt.solvers.mpc_ocp`;
 the backends in :mod:`comet_opt.solvers.mpc_nlp` (``ipopt``, ``fatrop``, ``sqpmethod-qrqp``,
@@ -99,7 +100,7 @@ from .mpc_ocp import (
 from .mpc_rti import RTI_BACKENDS, RTIBackend
 
 __all__ = [
-    "MPCSettings", "MPCWeights", "MPCObservation", "Command", "MPCController", "BACKENDS",
+    "MPCSettings", "MPCWeights", "MPCObservation", "MPCResult", "MPCController", "BACKENDS",
     "available_backends", "make_backend", "reference_path", "select_halfspaces",
     "enforce_limits", "StageProblem", "BackendSolution",
 ]
@@ -247,8 +248,8 @@ class MPCObservation:
 
 
 @dataclass
-class Command:
-    """The controller's output for one step.
+class MPCResult:
+    """The controller's output for one step: the command ``(v, omega)`` and the plan behind it.
 
     Attributes
     ----------
@@ -769,7 +770,7 @@ class MPCController:
             traj[k + 1, 3], traj[k + 1, 4] = v_n, w_n
         return float(traj[1, 3]), float(traj[1, 4]), traj, controls
 
-    def step(self, observation: MPCObservation) -> Command:
+    def step(self, observation: MPCObservation) -> MPCResult:
         """One control step: observe, solve, check, command (module docstring)."""
         t_start = time.perf_counter()
         s, prof, N, dt = self.settings, self.profile, self.settings.N, self.settings.dt
@@ -832,6 +833,17 @@ class MPCController:
             min(max((w_cmd - x0[4]) / dt, -prof.max_alpha), prof.max_alpha)])
         extras = {"zones": chosen, "people": people, "backend_status": sol.status,
                   "slack_stage": slack_stage}
-        return Command(v_cmd, w_cmd, traj, controls, status, self.backend_name,
+        return MPCResult(v_cmd, w_cmd, traj, controls, status, self.backend_name,
                        sol.solve_time, time.perf_counter() - t_start, clipped, fallback, msg,
                        mode, sol.iterations, extras, zs, ps, slack_stage is None)
+
+
+def __getattr__(name: str):
+    if name == "Command":
+        import warnings
+
+        warnings.warn("comet_opt.solvers.mpc.Command is renamed MPCResult (0.2; the planners' "
+                      "Command is comet_opt.core.planning.Command)", DeprecationWarning,
+                      stacklevel=2)
+        return MPCResult
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -26,9 +26,9 @@ from comet_opt.models import Unicycle, get_profile
 from comet_opt.solvers.exact import solve as exact_solve
 from comet_opt.solvers.mpc import (
     BACKENDS,
-    Command,
     MPCController,
     MPCObservation,
+    MPCResult,
     MPCSettings,
     available_backends,
     enforce_limits,
@@ -279,7 +279,7 @@ def test_dual_formulation_agrees_and_keeps_out(backend, agreement_problem, ipopt
 
 
 # -- failures and limits -----------------------------------------------------------------------
-def _assert_safe_braking(cmd: Command, v_now: float, omega_now: float, profile):
+def _assert_safe_braking(cmd: MPCResult, v_now: float, omega_now: float, profile):
     assert cmd.fallback
     assert np.isfinite(cmd.v) and np.isfinite(cmd.omega)
     assert cmd.v <= v_now + EPS

@@ -82,8 +82,12 @@ class _Registry:
 _REGISTRY = _Registry()
 
 
-def register_planner(name: str, factory: PlannerFactory, replace: bool = False) -> None:
+def register_planner(name: str, factory: PlannerFactory | type[BasePlanner],
+                     replace: bool = False) -> None:
     """Register ``factory(context) -> Planner`` under ``name``.
+
+    ``factory`` may also be a :class:`~comet_opt.planners.base.BasePlanner` subclass: its
+    ``from_context`` builds it and its ``Options`` type the options (``planner_options``).
 
     Raises
     ------
@@ -97,6 +101,13 @@ def register_planner(name: str, factory: PlannerFactory, replace: bool = False) 
         raise ValueError(f"factory: must be callable, got {type(factory).__name__}")
     if not replace and (name in _REGISTRY.factories or name in BUILTIN_PLANNERS):
         raise ValueError(f"name: planner {name!r} is already registered (pass replace=True)")
+    if isinstance(factory, type) and issubclass(factory, BasePlanner):
+        cls = factory
+
+        def factory(context: PlannerContext, cls=cls):
+            return cls.from_context(context)
+
+        factory.Options = cls.Options          # type: ignore[attr-defined]
     _REGISTRY.factories[name] = factory
 
 

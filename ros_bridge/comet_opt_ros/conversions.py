@@ -260,13 +260,15 @@ def scene_markers(scene, trajectory: np.ndarray | None, frame_id: str, stamp: fl
     if scene is not None:
         zone_level: dict[int, str | None] = {}
         for k, rep in enumerate(scene.reports):
-            level = None if rep.cohesion is None else rep.cohesion.level
+            level = rep.level
             out.markers.append(_marker("groups", k, Marker.SPHERE_LIST, frame_id, t, 0.3,
                                        LEVEL_COLOURS[level], rep.group.positions, lifetime))
             if rep.zone_index is not None:
                 zone_level[rep.zone_index] = level
         fallback = scene.comet.zone if scene.comet.mode == "fallback" else None
         for k, zone in enumerate(scene.zones):
+            if zone.kind == "cone":                 # the deviation limit: not drawn
+                continue
             ring = np.vstack([zone.vertices, zone.vertices[:1]])
             width = 0.08 if k == fallback else 0.03
             out.markers.append(_marker("pfz", k, Marker.LINE_STRIP, frame_id, t, width,
