@@ -31,7 +31,7 @@ venv: sysdeps $(STAMP)
 
 run: sysdeps $(STAMP)
 	$(BIN)/comet-opt example --out out/example
-	$(BIN)/comet-opt simulate --preset quick --out out/simulate
+	$(BIN)/comet-opt simulate --preset quick --out out/simulate --overwrite
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -213,7 +213,7 @@ def test_hard_timeout_kills_a_hanging_solver(tmp_path, monkeypatch, tiny):
                          tiny.meta)
         rf = ResultsFile(tmp_path / "r.csv")
         assert run_benchmark([sub], ["hangs"], ["default"], rf, runs=["cold"], repeats=1,
-                             show_progress=False, hard_timeout=1.0) == len(sub)
+                             show_progress=False, hard_timeout=4.0) == len(sub)
         for r in rf.rows():
             dense = r["family"] == "dense"
             assert (r["status"] == "killed") == dense

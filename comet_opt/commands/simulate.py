@@ -62,8 +62,17 @@ def add_arguments(parser) -> None:
                         help="CoMet groups: the scenario's (pre-assigned cohesion; 'auto' "
                              "does so when the scenario has groups) or classified from the "
                              "observed people (SPEC §2-3)")
-    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE",
-                        help="import MODULE first (it may call register_planner)")
+    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE_OR_FILE",
+                        help="import a module or a .py file first (it may call "
+                             "register_planner); no PYTHONPATH needed, also with --jobs/Dask")
+    parser.add_argument("--planner-option", action="append", default=[],
+                        metavar="NAME.KEY=VALUE",
+                        help="a planner option, typed by the planner's options (e.g. "
+                             "dwa-comet.max_deviation=0.8, dwa.dwa.predict_time=3)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing --out folder (default: refuse)")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the trials already in --out/trials.csv, run the rest")
     parser.add_argument("--replay", action="store_true",
                         help="also write an animation (GIF) of one trial per planner")
     parser.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -93,34 +102,111 @@ def _option_names(cls) -> set[str]:
     return {f.name for f in dataclasses.fields(cls)} if cls is not None else set()
 
 
-def run(args) -> int:
-    import importlib
+def parse_planner_options(items, planners) -> dict[str, dict[str, str]]:
+    """``NAME.KEY=VALUE`` items as ``{name: {key: value}}``, each checked against the
+    planner's options type now (an unknown planner or key is a one-line error)."""
+    from comet_opt.core.errors import InputError
+    from comet_opt.planners import planner_options
 
-    from comet_opt.evaluation.report import (
-        plot_metrics,
-        plot_trajectories,
-        write_animation,
-        write_csv,
-        write_report,
-    )
-    from comet_opt.evaluation.trials import (
-        EvalConfig,
-        TrialSpec,
-        build_scenario,
-        run_sweep,
-        simulate_spec,
-        sweep_specs,
-    )
+    out: dict[str, dict[str, str]] = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        name, dot, opt = key.partition(".")
+        if not eq or not dot or not name or not opt:
+            raise UsageError(f"--planner-option: expected NAME.KEY=VALUE, got {item!r}")
+        if name not in planners:
+            raise UsageError(f"--planner-option: {name!r} is not one of the planners run "
+                             f"({', '.join(planners)})")
+        out.setdefault(name, {})[opt] = value
+    for name, opts in out.items():
+        cls = planner_options(name)
+        if cls is not None:
+            try:
+                cls.from_mapping(opts, where=name)
+            except InputError as exc:
+                raise UsageError(f"--planner-option: {exc}") from None
+    return out
+
+
+class _Outputs:
+    """The output folder written atomically: everything goes to a temporary folder beside
+    ``--out`` and is moved into place at the end, so an interrupted run (Ctrl-C during the
+    figures) leaves the previous run's outputs as they were."""
+
+    def __init__(self, out: Path, overwrite: bool, resume: bool) -> None:
+        import tempfile
+
+        self.out = out
+        if out.exists() and not (overwrite or resume):
+            raise UsageError(f"--out: {out} exists (pass --overwrite to replace it or "
+                             "--resume to continue it)")
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"--out: {out} is not a directory")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+        self.tmp.chmod(0o755)
+
+    def commit(self) -> None:
+        import shutil
+        import tempfile
+
+        old = None
+        if self.out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.", suffix=".old",
+                                        dir=self.out.parent))
+            old.rmdir()
+            self.out.rename(old)
+        self.tmp.rename(self.out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+    def discard(self) -> None:
+        import shutil
+
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def run(args) -> int:
+    out = Path(args.out)
+    prepared = _prepare(args)                    # every argument checked before any output
+    outputs = _Outputs(out, args.overwrite, args.resume)
+    try:
+        rc = _run(args, prepared, outputs.tmp, out if args.resume and out.exists() else None)
+        outputs.commit()
+    except BaseException:
+        outputs.discard()
+        raise
+    print(f"report: {out / 'report.md'}")
+    return rc
+
+
+def _previous_rows(previous: Path | None, specs) -> list[dict]:
+    """Rows of ``previous/trials.csv`` whose trial is in this sweep (``--resume``)."""
+    if previous is None or not (previous / "trials.csv").exists():
+        return []
+    from comet_opt.evaluation.report import read_csv
+
+    wanted = {(s.scenario, s.peds, s.planner, s.seed) for s in specs}
+    return [r for r in read_csv(previous / "trials.csv")
+            if (r["scenario"], int(r["peds"]), r["planner"], int(r["seed"])) in wanted]
+
+
+def _prepare(args):
+    """The sweep's settings and :class:`EvalConfig`, every argument checked (one-line
+    errors naming the option); nothing is written."""
+    from comet_opt.evaluation.trials import EvalConfig, import_plugin
     from comet_opt.models.profiles import get_profile
     from comet_opt.planners import available_planners, planner_options
-    from comet_opt.simulation.scenario import save_scenario
 
     s = _settings(args)
-    for mod in args.plugin:
+    plugins = []
+    for plugin in args.plugin:
         try:
-            importlib.import_module(mod)
+            import_plugin(plugin)
         except ImportError as exc:
-            raise UsageError(f"--plugin: cannot import {mod!r} ({exc})") from None
+            raise UsageError(f"--plugin: cannot import {plugin!r} ({exc})") from None
+        plugins.append(str(Path(plugin).resolve()) if plugin.endswith(".py") or
+                       Path(plugin).is_file() else plugin)
     known = available_planners()
     for p in s["planners"]:
         if p not in known:
@@ -135,27 +221,55 @@ def run(args) -> int:
         raise UsageError(f"--data-dir: {data_dir} is not a directory")
     options = {p: {"grouping": args.grouping} for p in s["planners"]
                if "grouping" in _option_names(planner_options(p))}
+    for name, opts in parse_planner_options(args.planner_option, s["planners"]).items():
+        options.setdefault(name, {}).update(opts)
     config = EvalConfig(robot=args.robot, options=options,
-                        data_dir=data_dir, sequence=args.sequence, plugins=tuple(args.plugin))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+                        data_dir=data_dir, sequence=args.sequence, plugins=tuple(plugins))
+    return s, config
+
+
+def _run(args, prepared, out: Path, previous: Path | None) -> int:
+    from comet_opt.evaluation.report import (
+        plot_metrics,
+        plot_trajectories,
+        write_animation,
+        write_csv,
+        write_report,
+    )
+    from comet_opt.evaluation.trials import (
+        TrialSpec,
+        build_scenario,
+        run_sweep,
+        simulate_spec,
+        sweep_specs,
+    )
+    from comet_opt.simulation.scenario import save_scenario
+
+    s, config = prepared
     specs = sweep_specs(s["scenario"], s["peds"], s["planners"], s["trials"], args.seed)
+    kept = _previous_rows(previous, specs)
+    done = {(r["scenario"], int(r["peds"]), r["planner"], int(r["seed"])) for r in kept}
+    todo = [sp for sp in specs if (sp.scenario, sp.peds, sp.planner, sp.seed) not in done]
 
     bar = None
     if not args.no_progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(specs), desc="trials", unit="trial", file=sys.stderr)
+        bar = tqdm(total=len(todo), desc="trials", unit="trial", file=sys.stderr)
 
     def progress(done: int, total: int) -> None:
         if bar is not None:
             bar.update(1)
 
-    rows, timing = run_sweep(specs, config, jobs=min(args.jobs, max(1, len(specs))),
+    rows, timing = run_sweep(todo, config, jobs=min(args.jobs, max(1, len(todo))),
                              executor=args.executor, scheduler=args.scheduler,
                              progress=progress)
     if bar is not None:
         bar.close()
+    if kept:
+        rows = sorted(kept + rows, key=lambda r: (r["scenario"], int(r["peds"]), r["planner"],
+                                                  int(r["seed"])))
+        timing["resumed_trials"] = len(kept)
     csv_path = write_csv(rows, out / "trials.csv")
     figures: list[str] = []
     sizes = s["peds"]
@@ -186,10 +300,11 @@ def run(args) -> int:
              f"`figure_scenario.json`).")
     report = write_report(rows, out, s["planners"], sizes, s["scenario"], timing, figures,
                           command, notes)
-    print(f"trials: {len(rows)} in {timing['wall_s']:.1f} s wall "
-          f"({timing['jobs']} job(s), {timing['executor']}; CPU {timing['trial_cpu_s']:.1f} s "
-          f"= {timing['trial_cpu_s'] / 2:.1f} s on 2 idle cores); figures "
-          f"{timing['figures_s']:.1f} s")
-    print(f"csv: {csv_path}")
-    print(f"report: {report}")
+    jobs = max(1, int(timing["jobs"]))
+    print(f"trials: {len(todo)} run ({len(kept)} kept from before) in "
+          f"{timing['wall_s']:.1f} s wall ({jobs} job(s), {timing['executor']}; CPU "
+          f"{timing['trial_cpu_s']:.1f} s = {timing['trial_cpu_s'] / jobs:.1f} s on {jobs} "
+          f"idle core(s)); figures {timing['figures_s']:.1f} s")
+    print(f"csv: {args.out}/{csv_path.name}")
+    del report
     return 0

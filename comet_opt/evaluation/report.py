@@ -21,7 +21,8 @@ import numpy as np
 
 from .trials import CSV_COLUMNS
 
-__all__ = ["PAPER_TABLE3", "PAPER_SIZES", "write_csv", "read_csv", "cell_stats",
+__all__ = ["PAPER_TABLE3", "PAPER_SIZES", "LABELS", "planner_colours", "write_csv",
+           "read_csv", "cell_stats",
            "summarise", "table3_markdown", "write_report", "plot_metrics", "plot_trajectories",
            "write_animation", "atomic_write_text"]
 
@@ -38,17 +39,50 @@ PAPER_TABLE3 = {
                          "dwa-frozone": (1.46, 1.45, 1.55, 1.59, 1.51),
                          "dwa-comet": (1.12, 1.29, 1.27, 1.35, 1.35)},
 }
-RATES = ("frozen", "success", "collision")
+RATES = ("frozen", "success", "collision", "collision_people", "collision_wall",
+         "collision_at_fault", "success_collision_free")
 ON_SUCCESS = ("path_length_norm", "time_to_goal")
-LABELS = {"avg_deviation_deg": "Avg. deviation angle (deg)", "frozen": "Freezing rate",
+#: A human label for every metric a report shows (SPEC §7).
+LABELS = {"avg_deviation_deg": "Avg. deviation angle (deg)",
+          "frozen": "Freezing rate (halted >= 1 s)",
           "path_length_norm": "Normalized path length", "success": "Success rate",
-          "collision": "Collision rate", "freeze_events": "Freeze events per trial",
+          "success_collision_free": "Collision-free success rate",
+          "collision": "Collision rate (any)", "collision_people": "Collision rate (people)",
+          "collision_wall": "Collision rate (walls)",
+          "collision_at_fault": "Collision rate (robot at fault)",
+          "walk_ins": "Walk-ins per trial",
+          "no_admissible_steps": "No-admissible steps per trial",
+          "freeze_events": "Freeze events per trial",
+          "crowd_overlap": "Crowd overlap (share of steps)",
           "min_distance": "Min. gap to people (m)", "time_to_goal": "Time to goal (s)",
           "intrusions_high": "Intrusions into high-cohesion groups",
+          "intrusions_medium": "Intrusions into medium-cohesion groups",
           "intrusions_low": "Intrusions into low-cohesion groups",
-          "rms_ang_jerk": "RMS angular jerk (rad/s^3)"}
+          "rms_lin_acc": "RMS linear acceleration (m/s^2)",
+          "rms_ang_acc": "RMS angular acceleration (rad/s^2)",
+          "rms_lin_jerk": "RMS linear jerk (m/s^3)",
+          "rms_ang_jerk": "RMS angular jerk (rad/s^3)",
+          "infeasible_steps": "CoMet infeasible steps per trial",
+          "fallback_steps": "CoMet fallback steps per trial", "duration": "Trial duration (s)"}
 COLORS = {"dwa": "tab:red", "dwa-frozone": "tab:blue", "dwa-comet": "tab:green",
-          "mpc-comet": "tab:purple"}
+          "mpc-comet": "tab:purple", "ttc": "tab:brown", "ttc-frozone": "tab:cyan",
+          "ttc-comet": "tab:olive"}
+#: Colours for planners without one of their own (plug-ins), handed out in report order.
+_SPARE = ("tab:orange", "tab:pink", "tab:gray", "gold", "navy", "teal", "maroon", "lime",
+          "black", "indigo")
+
+
+def planner_colours(planners: Sequence[str]) -> dict[str, str]:
+    """A distinct colour for every planner: the built-ins keep theirs, plug-ins get the next
+    unused one (cycling only after every spare colour is taken)."""
+    out = {p: COLORS[p] for p in planners if p in COLORS}
+    spare = [c for c in _SPARE if c not in out.values()]
+    k = 0
+    for p in planners:
+        if p not in out:
+            out[p] = spare[k % len(spare)]
+            k += 1
+    return out
 
 
 
@@ -160,18 +194,32 @@ def _cell(s: Mapping[str, float], digits: int) -> str:
     return f"{s['mean']:.{digits}f} [{s['lo']:.{digits}f}, {s['hi']:.{digits}f}]"
 
 
+#: Table III's metrics, and beside them the environment's verdicts on safety (SPEC §7).
+TABLE3 = (("avg_deviation_deg", 1), ("frozen", 2), ("path_length_norm", 2),
+          ("collision_at_fault", 2), ("success_collision_free", 2))
+#: The other metrics of a report, with their digits.
+BEYOND = (("success", 2), ("collision", 2), ("collision_people", 2), ("collision_wall", 2),
+          ("walk_ins", 2), ("no_admissible_steps", 1), ("freeze_events", 2),
+          ("crowd_overlap", 4), ("min_distance", 2), ("time_to_goal", 1),
+          ("intrusions_low", 2), ("intrusions_medium", 2), ("intrusions_high", 2),
+          ("rms_ang_jerk", 1))
+
+
 def table3_markdown(rows: Sequence[Mapping[str, Any]], planners: Sequence[str],
                     sizes: Sequence[int]) -> str:
-    """The Table III layout: metric x planner rows, crowd sizes as columns, paper in italics."""
-    metrics = ("avg_deviation_deg", "frozen", "path_length_norm")
-    stats = summarise(rows, metrics + ("success", "collision", "freeze_events",
-                                       "min_distance", "time_to_goal", "intrusions_low",
-                                       "intrusions_medium", "intrusions_high",
-                                       "rms_ang_jerk"))
+    """The Table III layout: metric x planner rows, crowd sizes as columns, paper in italics.
+
+    Freezing is the halted rate; the at-fault collision rate and the collision-free success
+    stand beside Table III's three metrics. Every cell is a mean with its 95 % interval.
+    """
+    present = {k for r in rows for k in r}
+    beyond = tuple((m, d) for m, d in BEYOND if m in present)
+    stats = summarise(rows, tuple(m for m, _ in TABLE3 + beyond if m in present))
     head = " | ".join(f"{n} peds" if n > 0 else "all" for n in sizes)
     lines = ["| Metric | Planner | " + head + " |",
              "|---|---|" + "---|" * len(sizes)]
-    digits = {"avg_deviation_deg": 1, "frozen": 2, "path_length_norm": 2}
+    digits = dict(TABLE3)
+    metrics = tuple(m for m, _ in TABLE3 if m in present)
     for m in metrics:
         for p in planners:
             cells = []
@@ -185,13 +233,11 @@ def table3_markdown(rows: Sequence[Mapping[str, Any]], planners: Sequence[str],
     lines += ["", "Beyond Table III (same trials):", "",
               "| Metric | Planner | " + head + " |",
               "|---|---|" + "---|" * len(sizes)]
-    for m, d in (("success", 2), ("collision", 2), ("freeze_events", 2),
-                 ("min_distance", 2), ("time_to_goal", 1), ("intrusions_low", 2),
-                 ("intrusions_medium", 2), ("intrusions_high", 2), ("rms_ang_jerk", 1)):
+    for m, d in beyond:
         for p in planners:
             cells = [_cell(stats.get((p, n, m), {"n": 0, "mean": math.nan}), d)
                      for n in sizes]
-            lines.append(f"| {LABELS.get(m, m)} | {p} | " + " | ".join(cells) + " |")
+            lines.append(f"| {LABELS[m]} | {p} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -203,26 +249,31 @@ def plot_metrics(rows: Sequence[Mapping[str, Any]], planners: Sequence[str],
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    metrics = ("avg_deviation_deg", "frozen", "path_length_norm", "success", "collision",
-               "min_distance")
+    metrics = ("avg_deviation_deg", "frozen", "path_length_norm", "success_collision_free",
+               "collision_at_fault", "collision")
+    present = {k for r in rows for k in r}
+    metrics = tuple(m for m in metrics if m in present) or ("avg_deviation_deg",)
     stats = summarise(rows, metrics)
+    colours = planner_colours(planners)
     fig, axes = plt.subplots(2, 3, figsize=(13, 7))
-    for ax, m in zip(axes.ravel(), metrics, strict=True):
+    for ax in axes.ravel()[len(metrics):]:
+        ax.axis("off")
+    for ax, m in zip(axes.ravel(), metrics, strict=False):
         for p in planners:
             s = [stats.get((p, n, m), {"n": 0, "mean": math.nan, "lo": math.nan,
                                        "hi": math.nan}) for n in sizes]
             y = np.array([c["mean"] for c in s])
             lo = np.array([c["lo"] for c in s])
             hi = np.array([c["hi"] for c in s])
-            ax.plot(sizes, y, "o-", color=COLORS.get(p), label=p)
+            ax.plot(sizes, y, "o-", color=colours[p], label=p)
             ok = np.isfinite(lo) & np.isfinite(hi)
             if ok.any():
                 ax.fill_between(np.asarray(sizes)[ok], lo[ok], hi[ok], alpha=0.15,
-                                color=COLORS.get(p))
+                                color=colours[p])
             paper = PAPER_TABLE3.get(m, {}).get(p)
             if paper is not None and scenario == "corridor":
-                ax.plot(PAPER_SIZES, paper, "x--", color=COLORS.get(p), alpha=0.5)
-        ax.set_title(LABELS.get(m, m))
+                ax.plot(PAPER_SIZES, paper, "x--", color=colours[p], alpha=0.5)
+        ax.set_title(LABELS[m])
         ax.set_xlabel("crowd size")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
@@ -246,10 +297,11 @@ def _draw_scene(ax, trajectories, upto: int | None = None) -> None:
         k = min(upto, first.people_position.shape[0] - 1)
         ax.plot(first.people_position[k, :, 0], first.people_position[k, :, 1], "o",
                 color="0.4", ms=4)
+    colours = planner_colours([tr.planner for tr in trajectories])
     for tr in trajectories:
         X = tr.position if upto is None else tr.position[:upto + 1]
-        ax.plot(X[:, 0], X[:, 1], "-", color=COLORS.get(tr.planner), lw=2, label=tr.planner)
-        ax.plot(X[-1, 0], X[-1, 1], "s", color=COLORS.get(tr.planner), ms=5)
+        ax.plot(X[:, 0], X[:, 1], "-", color=colours[tr.planner], lw=2, label=tr.planner)
+        ax.plot(X[-1, 0], X[-1, 1], "s", color=colours[tr.planner], ms=5)
     ax.plot(*sc.start, "k^", ms=8)
     ax.plot(*sc.goal, "k*", ms=12)
     ax.set_aspect("equal")
@@ -323,11 +375,15 @@ def write_report(rows: Sequence[Mapping[str, Any]], out: str | os.PathLike,
              f"{n_trials} trials ({per_cell} per cell), {timing.get('jobs', 1)} job(s) on "
              f"{timing.get('executor', 'local')}; wall time **{timing.get('wall_s', 0):.1f} s** "
              f"(sum of trial times {timing.get('trial_s', 0):.1f} s, CPU "
-             f"{timing.get('trial_cpu_s', 0):.1f} s: {timing.get('trial_cpu_s', 0) / 2:.1f} s "
-             f"on 2 idle cores).", "",
+             f"{timing.get('trial_cpu_s', 0):.1f} s: "
+             f"{timing.get('trial_cpu_s', 0) / max(1, timing.get('jobs', 1)):.1f} s on "
+             f"{timing.get('jobs', 1)} idle core(s)).", "",
              "Cells: mean [95 % CI]; the paper's Table III value in italics in parentheses "
              "(corridor only). Rates use Wilson intervals; path length and time to goal are "
-             "over successful trials only.", "",
+             "over successful trials only. Outcomes are judged by the environment from the "
+             "trajectories (SPEC §7): freezing = halted for at least 1 s away from the goal; a "
+             "collision is at fault when the robot moved faster than 0.05 m/s towards the "
+             "person or wall at the first instant of contact, else a walk-in.", "",
              table3_markdown(rows, planners, sizes), ""]
     if notes:
         lines += [notes, ""]

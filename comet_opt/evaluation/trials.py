@@ -23,7 +23,7 @@ from comet_opt.core.params import CometParams
 from .metrics import METRIC_COLUMNS, trial_metrics
 
 __all__ = ["EvalConfig", "TrialSpec", "sweep_specs", "run_trial_spec", "run_sweep",
-           "CSV_COLUMNS", "SIM_PARAMS"]
+           "CSV_COLUMNS", "SIM_PARAMS", "import_plugin"]
 
 #: CometParams used by the simulations **[choice, SPEC §4 allows other values with results]**:
 #: ``t_h = 3 s`` (with the TurtleBot 2's 0.7 m/s the circle ``p(phi)`` is 2.1 m; at 1 s it is
@@ -55,7 +55,8 @@ class EvalConfig:
     sequence : str
         Replay sequence.
     plugins : tuple of str
-        Modules imported in each worker before running (they register planners).
+        Modules or ``.py`` files (absolute paths) imported in each worker before running
+        (they register planners; :func:`import_plugin`).
     """
 
     robot: str = "turtlebot2"
@@ -93,11 +94,42 @@ def _limits(config: EvalConfig):
     return get_profile(config.robot)
 
 
-def _import_plugins(plugins: Iterable[str]) -> None:
+def import_plugin(plugin: str):
+    """Import a plug-in given as a module name (``my_pkg.planners``) or a file path
+    (``./my_planner.py``: no ``PYTHONPATH`` needed). A file is imported once per process
+    under a name derived from its absolute path, so worker processes (``--jobs``, Dask) that
+    import the same path register its planners exactly once."""
+    import hashlib
     import importlib
+    import importlib.util
+    import sys
+    from pathlib import Path
 
-    for mod in plugins:
-        importlib.import_module(mod)
+    path = Path(plugin)
+    if plugin.endswith(".py") or path.is_file():
+        path = path.resolve()
+        name = f"comet_opt_plugin_{path.stem}_{hashlib.sha1(str(path).encode()).hexdigest()[:8]}"
+        if name in sys.modules:
+            return sys.modules[name]
+        if not path.is_file():
+            raise ImportError(f"no such file: {path}")
+        spec = importlib.util.spec_from_file_location(name, path)
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot import {path}")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            sys.modules.pop(name, None)
+            raise
+        return module
+    return importlib.import_module(plugin)
+
+
+def _import_plugins(plugins: Iterable[str]) -> None:
+    for plugin in plugins:
+        import_plugin(plugin)
 
 
 def build_scenario(spec: TrialSpec, config: EvalConfig):

@@ -2,7 +2,8 @@
 
 The robot is the unicycle of :mod:`comet_opt.models.unicycle` (speeds in the state, the
 commanded speeds reached through accelerations clipped to the profile's limits, integrated
-exactly over the control period). One trial ends when the robot is within
+exactly over the control period; it reverses down to the profile's ``max_reverse`` when a
+planner asks for a negative speed). One trial ends when the robot is within
 ``goal_tolerance`` of the goal or at the scenario's time limit; everything needed by the
 metrics (SPEC §7) is recorded in a :class:`Trajectory`.
 """
@@ -64,7 +65,8 @@ class Trajectory:
     command : (T-1, 2)
         Commanded ``(v, w)``.
     admissible : (T-1,) bool
-        False where the planner found no admissible command.
+        The planner's own flag per step (informational: the metrics judge admissibility from
+        the trajectory, SPEC §7).
     mode : list of str
         The planner's mode per step.
     phi : (T-1,)
@@ -74,6 +76,8 @@ class Trajectory:
         NaN where a person is absent.
     groups : tuple of KnownGroup
         The scenario's groups (size >= 2) with their cohesion level.
+    robot : RobotProfile or None
+        The robot's limits and radius (the metrics' braking test needs them).
     """
 
     scenario: Scenario
@@ -96,6 +100,7 @@ class Trajectory:
     people_velocity: np.ndarray
     groups: tuple[KnownGroup, ...] = ()
     extras: dict = field(default_factory=dict)
+    robot: RobotProfile | None = None
 
     @property
     def reached(self) -> bool:
@@ -123,7 +128,8 @@ def scenario_groups(scenario: Scenario) -> tuple[KnownGroup, ...]:
 def _apply_limits(cmd: Command, v: float, w: float, limits: RobotProfile, dt: float
                   ) -> tuple[float, float]:
     """Accelerations ``(a, alpha)`` that move ``(v, w)`` towards the command within limits."""
-    vc = float(np.clip(cmd.v, 0.0, limits.max_v)) if math.isfinite(cmd.v) else 0.0
+    vc = float(np.clip(cmd.v, -limits.max_reverse, limits.max_v)) if math.isfinite(cmd.v) \
+        else 0.0
     wc = float(np.clip(cmd.omega, -limits.max_omega, limits.max_omega)) \
         if math.isfinite(cmd.omega) else 0.0
     a = float(np.clip((vc - v) / dt, -limits.max_accel, limits.max_accel))
@@ -164,7 +170,7 @@ def run_trial(scenario: Scenario, planner: Planner, limits: RobotProfile,
         cmd = planner.step(obs)
         a, alpha = _apply_limits(cmd, float(x[3]), float(x[4]), limits, dt)
         x = np.asarray(model.step(x, [a, alpha]), float)
-        x[3] = float(np.clip(x[3], 0.0, limits.max_v))
+        x[3] = float(np.clip(x[3], -limits.max_reverse, limits.max_v))
         x[4] = float(np.clip(x[4], -limits.max_omega, limits.max_omega))
         cmds.append((cmd.v, cmd.omega))
         adm.append(bool(cmd.admissible))
@@ -183,4 +189,4 @@ def run_trial(scenario: Scenario, planner: Planner, limits: RobotProfile,
         command=np.asarray(cmds, float).reshape(-1, 2), admissible=np.asarray(adm, bool),
         mode=modes, phi=np.asarray(phis, float),
         people_ids=ids, people_position=np.asarray(PP, float).reshape(T, N, 2),
-        people_velocity=np.asarray(PV, float).reshape(T, N, 2), groups=groups)
+        people_velocity=np.asarray(PV, float).reshape(T, N, 2), groups=groups, robot=limits)
