@@ -16,7 +16,7 @@ comma   := ,
 logged = { $(1); } >>$(LOG) 2>&1 || { echo "failed: $(1)"; echo "--- last lines of $(LOG) ---"; \
   tail -n 60 $(LOG); exit 1; }
 
-.PHONY: run test lint venv bench clean sysdeps lock colcon
+.PHONY: run test lint lint-imports venv bench clean sysdeps lock colcon
 
 $(BIN)/python:
 	@echo "venv: creating $(VENV) (install output in $(LOG))"
@@ -52,11 +52,21 @@ run: sysdeps $(STAMP)
 	@echo "example: the built-in crowded scene -> out/example/"
 	@$(BIN)/comet-opt example --out out/example
 	@echo "simulate: the corridor at 10-50 people, four planners -> out/simulate/report.md"
-	@$(BIN)/comet-opt simulate --preset quick --out out/simulate
+	@$(BIN)/comet-opt simulate --preset quick --out out/simulate --overwrite
 	@echo "done: out/example/ and out/simulate/report.md"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+
+# The import contract of pyproject.toml ([tool.importlinter]) on the installed layout:
+# models/ and solvers/ install as comet_opt.models and comet_opt.solvers (package-dir), so
+# the check runs on a copy laid out as a wheel installs it.
+LINT_SITE := $(VENV)/lint-site
+lint-imports: $(STAMP)
+	rm -rf $(LINT_SITE) && mkdir -p $(LINT_SITE)
+	cp -r comet_opt $(LINT_SITE)/comet_opt && cp -r models $(LINT_SITE)/comet_opt/models
+	cp -r solvers $(LINT_SITE)/comet_opt/solvers && cp -r ros_bridge/comet_opt_ros $(LINT_SITE)/
+	cd $(LINT_SITE) && PYTHONPATH=. ../bin/lint-imports --config ../../pyproject.toml --no-cache
 
 # The ROS 2 package built with colcon in a temporary workspace and tested with colcon test
 # (its own tests in ros_bridge/test); fails on any test failure that colcon test-result finds.
@@ -76,6 +86,7 @@ colcon: $(STAMP)
 
 test: sysdeps $(STAMP)
 	$(BIN)/ruff check .
+	$(MAKE) --no-print-directory lint-imports
 	@$(MAKE) --no-print-directory colcon
 	$(BIN)/python -m pytest -q -n 2 tests
 

@@ -12,8 +12,8 @@ Namespaces (``ns``), all points in the world (``odom``) frame:
 - ``groups``: each group's members as spheres, coloured by cohesion level (SPEC §3; green low,
   amber medium, red high, grey an individual);
 - ``pfz``: every zone of the deviation problem as a closed line strip: a group's zone in its
-  level's colour (the fallback zone thicker), an individual's grey, walls and the deviation
-  cone's limits dark grey and thin;
+  level's colour (the fallback zone thicker), an individual's grey, walls dark grey and thin
+  (the two ``cone`` zones of the deviation limit are not drawn);
 - ``frozone``: Frozone's PFZ (eq. 1), only for a Frozone planner;
 - ``target``: the chosen target ``p(phi)`` (SPEC §6) as a sphere, and ``deviation``: an arrow
   from the robot to it (not drawn when the method is ``infeasible``);
@@ -150,7 +150,9 @@ def scene_markers(scene: ScenePlan | None, trajectory: Sequence | np.ndarray | N
         fallback = scene.comet.zone \
             if method == "comet" and scene.comet.mode == "fallback" else None
         for k, zone in enumerate(scene.zones):
-            if zone.kind in ("wall", "cone"):
+            if zone.kind == "cone":                 # the deviation limit: not drawn
+                continue
+            if zone.kind == "wall":
                 width, rgba = 0.02, _STATIC_COLOUR
             else:
                 width = 0.08 if k == fallback else 0.03
