@@ -17,7 +17,7 @@ from comet_opt.solvers.problem import wrap_angle
 
 __all__ = ["average_deviation_deg", "path_length", "normalized_path_length", "freeze_mask",
            "freeze_events", "time_to_goal", "success", "min_gap", "group_intrusions",
-           "smoothness", "trial_metrics", "METRIC_COLUMNS"]
+           "smoothness", "crowd_overlap", "trial_metrics", "METRIC_COLUMNS"]
 
 #: Columns of one trial row, in CSV order (after scenario, peds, planner, seed).
 METRIC_COLUMNS = ("success", "collision", "frozen", "freeze_events", "avg_deviation_deg",
@@ -169,6 +169,58 @@ def min_gap(robot: np.ndarray, people: np.ndarray, contact: float,
         if ok.any():
             best = min(best, float(np.min(dmin[ok])))
     return float(best - contact)
+
+
+def crowd_overlap(robot_positions: np.ndarray, people_positions: np.ndarray,
+                  person_radius: float, near: float = 3.0) -> float:
+    """Share of samples in which two people overlap near the robot (a crowd-model check).
+
+    A sample counts when some pair of present people has a centre distance below
+    ``2 * person_radius`` and at least one of the two is within ``near`` (m) of the robot.
+    The share is taken over all ``T`` samples (NaN when there are none); absent people (NaN
+    rows) are ignored. It measures the crowd model, not the planner: people who walk through
+    each other beside the robot make its collisions meaningless.
+
+    Parameters
+    ----------
+    robot_positions : (T, 2) array
+        Robot positions (m).
+    people_positions : (T, N, 2) array
+        Person positions (m), NaN where absent.
+    person_radius : float
+        Body radius of a person (m).
+    near : float
+        Distance (m) from the robot within which an overlap counts.
+
+    Examples
+    --------
+    Two people 0.5 m apart (radius 0.3 m: overlapping) 1 m from the robot in the first
+    sample, 2.5 m from the robot's new place (beyond ``near = 2``) in the second, with a third
+    person absent throughout:
+
+    >>> R = np.array([[0.0, 0.0], [-1.5, 0.0]])
+    >>> P = np.array([[[1.0, 0.0], [1.5, 0.0], [np.nan, np.nan]]] * 2)
+    >>> crowd_overlap(R, P, 0.3, near=2.0)
+    0.5
+    """
+    R = np.asarray(robot_positions, float).reshape(-1, 2)
+    T = R.shape[0]
+    if T == 0:
+        return math.nan
+    P = np.asarray(people_positions, float).reshape(T, -1, 2)
+    contact = 2.0 * float(person_radius)
+    hits = 0
+    for k in range(T):
+        Q = P[k][np.all(np.isfinite(P[k]), axis=1)]
+        if Q.shape[0] < 2:
+            continue
+        close = np.hypot(*(Q - R[k]).T) <= near
+        if not close.any():
+            continue
+        d = np.hypot(*(Q[close][:, None, :] - Q[None, :, :]).transpose(2, 0, 1))
+        d[np.arange(d.shape[0]), np.flatnonzero(close)] = np.inf     # a person and itself
+        hits += bool(np.any(d < contact))
+    return hits / T
 
 
 def group_intrusions(robot: np.ndarray, people: np.ndarray, people_ids: np.ndarray,

@@ -8,12 +8,15 @@ A :class:`Scenario` is pure data. Its crowd is one of
   the group's velocity, in a line abreast with a spacing set by its pre-assigned cohesion;
 * :class:`ReplayCrowd` - recorded samples (ETH, Hotel, zara01), interpolated linearly between
   the recorded times, each person present between their first and last sample;
-* :class:`SocialForceCrowd` - an initial state for ``pysocialforce`` (moved by the Extended
-  Social Force model with group forces; the robot is an agent the pedestrians see).
+* :class:`SocialForceCrowd` - people walking to goals, moved by ``pysocialforce`` (the
+  Extended Social Force model with group forces; the robot is an agent the pedestrians see);
+* :class:`OrcaCrowd` - the same kind of initial state, moved by ORCA (RVO2 through ``pyrvo``):
+  people reciprocal among themselves, the robot an agent they see and avoid.
 
-Generators: :func:`corridor` (Table III), :func:`open_field` (Fig. 4), :func:`reactive` and
-:func:`replay`. The same ``(name, crowd size, seed)`` always gives the same scenario, and
-:func:`save_scenario` / :func:`load_scenario` round-trip it exactly.
+Generators: :func:`corridor` (Table III), :func:`open_field` (Fig. 4), :func:`reactive` (ORCA),
+:func:`reactive_sfm` (social force) and :func:`replay`. The same ``(name, crowd size, seed)``
+always gives the same scenario, and :func:`save_scenario` / :func:`load_scenario` round-trip it
+exactly.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ import math
 import os
 import tempfile
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -31,11 +34,12 @@ import numpy as np
 
 from comet_opt.params import CometParams
 
-__all__ = ["LinearCrowd", "ReplayCrowd", "SocialForceCrowd", "Scenario", "SCENARIOS",
-           "REPLAY_SEQUENCES", "corridor", "open_field", "reactive", "replay", "make_scenario",
-           "save_scenario", "load_scenario", "scenario_rng", "wall_of_people"]
+__all__ = ["LinearCrowd", "ReplayCrowd", "SocialForceCrowd", "OrcaCrowd", "OrcaParams",
+           "SocialForceParams", "Scenario", "SCENARIOS", "REPLAY_SEQUENCES", "corridor",
+           "open_field", "reactive", "reactive_sfm", "replay", "make_scenario", "save_scenario",
+           "load_scenario", "scenario_rng", "wall_of_people"]
 
-SCENARIOS = ("corridor", "open", "reactive", "replay")
+SCENARIOS = ("corridor", "open", "reactive", "reactive-sfm", "replay")
 #: Replay sequences and their files below the shared data directory.
 REPLAY_SEQUENCES = {"eth": "eth/seq_eth", "hotel": "eth/seq_hotel", "zara01": "ucy/zara01"}
 LEVELS = ("low", "medium", "high")
@@ -169,9 +173,202 @@ class ReplayCrowd:
                    tuple(tuple(int(i) for i in g) for g in d["groups"]))
 
 
+def _settings_from_json(cls, d: Any, where: str):
+    """A settings dataclass from its JSON object (unknown keys and bad values name the field)."""
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: expected a JSON object")
+    known = {f.name: f for f in fields(cls)}
+    for key in d:
+        if key not in known:
+            raise ValueError(f"{where}.{key}: unknown setting")
+    out: dict[str, Any] = {}
+    for key, value in d.items():
+        default = known[key].default
+        if isinstance(default, bool):
+            ok = isinstance(value, bool)
+        elif isinstance(default, int):
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        else:
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not ok:
+            raise ValueError(f"{where}.{key}: expected a {type(default).__name__}, "
+                             f"got {value!r}")
+        out[key] = float(value) if isinstance(default, float) else value
+    return cls(**out)
+
+
+def _check_settings(obj: Any, where: str, non_negative: tuple[str, ...] = ()) -> None:
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if isinstance(value, bool):
+            continue
+        if not math.isfinite(value) or value < 0 or (value == 0 and f.name not in non_negative):
+            rel = ">= 0" if f.name in non_negative else "> 0"
+            raise ValueError(f"{where}.{f.name}: must be a finite number {rel}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class OrcaParams:
+    """Settings of the ORCA crowd (:class:`OrcaCrowd`), RVO2's names and SI units.
+
+    Attributes
+    ----------
+    neighbor_dist : float
+        Agents farther than this (m, centre to centre) are not considered (CrowdNav: 10).
+    max_neighbors : int
+        Nearest neighbours considered (CrowdNav: 10, for five humans; here 20: with 10, in a
+        50-person corridor the robot was not among a person's 10 nearest until 1.4 m away).
+    time_horizon : float
+        ORCA's horizon against other agents, people and the robot (s; CrowdNav: 5).
+    time_horizon_obst : float
+        ORCA's horizon against the walls (s; CrowdNav: 5).
+    margin : float
+        Added to every body radius, people's and the robot's, inside ORCA only (m; CrowdNav
+        adds 0.01): where ORCA's linear program is infeasible (a jam) RVO2 minimises the
+        largest penetration of the ORCA discs, and this keeps the real discs apart then (with
+        0.01, 2 % of the steps near a standing robot had two people 1-3 cm into each other).
+    max_speed_factor : float
+        Top speed of a walker = this times their preferred speed (room to catch up with the
+        group or to step round someone).
+    standing_max_speed : float
+        Top speed of a standing person (m/s): they step aside and return to their place.
+    cohesion_gain : float
+        Gain (1/s) of the pull of each group member towards their place in the group's
+        formation (around the members' centroid, turned with the group's heading).
+    arrive_dist : float
+        A group has arrived when its centroid is this close to its goal (m).
+    respawn : bool
+        An arrived group re-enters at the other end of the corridor (``entry``) as soon as
+        that place is clear, so that the crowd's density stays the same for the whole trial
+        (the linear corridor wraps round for the same reason); absent (NaN) while waiting.
+    """
+
+    neighbor_dist: float = 10.0
+    max_neighbors: int = 20
+    time_horizon: float = 5.0
+    time_horizon_obst: float = 5.0
+    margin: float = 0.05
+    max_speed_factor: float = 1.3
+    standing_max_speed: float = 1.0
+    cohesion_gain: float = 0.5
+    arrive_dist: float = 0.5
+    respawn: bool = True
+
+    def __post_init__(self) -> None:
+        _check_settings(self, "crowd.params", non_negative=("margin", "cohesion_gain"))
+        if self.max_speed_factor < 1.0:
+            raise ValueError("crowd.params.max_speed_factor: must be >= 1")
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: Any) -> OrcaParams:
+        return _settings_from_json(cls, d, "crowd.params")
+
+
+@dataclass(frozen=True)
+class SocialForceParams:
+    """Settings of the social-force crowd (:class:`SocialForceCrowd` with ``params``).
+
+    The pedestrian interaction is Moussaïd et al. (2009)'s, as in ``pysocialforce``'s
+    ``SocialForce`` (the same ``A``, ``lambda``, ``gamma``, ``n``, ``n'``) with two corrections
+    (see :class:`comet_opt.simulation.crowd.BodySocialForce`): the angle ``theta`` is wrapped
+    to (-pi, pi] and the distance is measured between body surfaces, so the robot's real
+    radius counts. The group and wall forces are ``pysocialforce``'s own.
+
+    Attributes
+    ----------
+    substeps : int
+        Social-force steps per simulator step (``pysocialforce``'s explicit update is stable
+        for these forces at 0.05 s, not at 0.2 s).
+    tau : float
+        Relaxation time of the goal-attractive force (s; Helbing 0.5).
+    max_speed_factor : float
+        Top speed = this times the preferred speed (``pysocialforce``: 1.3).
+    social_factor : float
+        ``A`` of the pedestrian interaction (m/s^2; ``pysocialforce`` 5.1, Moussaïd 4.5).
+    lambda_importance, gamma, n, n_prime : float
+        Moussaïd's interaction constants (2.0, 0.35, 2, 3).
+    robot_factor : float
+        Scale of the robot's interaction force on people (1: people treat it like a person).
+    body_factor, body_range : float
+        Helbing, Farkas & Vicsek (2000)'s isotropic body repulsion ``A_b exp(-gap / B_b)``
+        (their 2000 N over 80 kg = 25 m/s^2, and 0.08 m).
+    contact_stiffness : float
+        Body force ``k (r_i + r_j - d_ij)`` along the centre line when discs overlap
+        (1/s^2; Helbing et al.'s ``k``/mass is 1500, too stiff for an explicit 0.05 s step;
+        this value is stable at it).
+    obstacle_factor, obstacle_sigma, obstacle_threshold : float
+        ``pysocialforce``'s wall force (10, 0.2 m, 3 m).
+    group_coherence, group_repulsion, group_repulsion_threshold, group_gaze : float
+        ``pysocialforce``'s group forces (``GroupCoherenceForceAlt``, ``GroupRepulsiveForce``,
+        ``GroupGazeForceAlt``); the repulsion threshold (m, centre distance) must exceed two
+        body radii (``pysocialforce``'s 0.55 m is below 0.6 m).
+    arrive_dist : float
+        As :class:`OrcaParams`.
+    respawn : bool
+        As :class:`OrcaParams`.
+    """
+
+    substeps: int = 4
+    tau: float = 0.5
+    max_speed_factor: float = 1.3
+    social_factor: float = 5.1
+    lambda_importance: float = 2.0
+    gamma: float = 0.35
+    n: float = 2.0
+    n_prime: float = 3.0
+    robot_factor: float = 1.0
+    body_factor: float = 25.0
+    body_range: float = 0.08
+    contact_stiffness: float = 50.0
+    obstacle_factor: float = 10.0
+    obstacle_sigma: float = 0.2
+    obstacle_threshold: float = 3.0
+    group_coherence: float = 1.0
+    group_repulsion: float = 1.0
+    group_repulsion_threshold: float = 0.8
+    group_gaze: float = 1.0
+    arrive_dist: float = 0.5
+    respawn: bool = True
+
+    def __post_init__(self) -> None:
+        _check_settings(self, "crowd.params",
+                        non_negative=("contact_stiffness", "robot_factor", "group_coherence",
+                                      "body_factor",
+                                      "group_repulsion", "group_gaze", "obstacle_factor"))
+        if self.max_speed_factor < 1.0:
+            raise ValueError("crowd.params.max_speed_factor: must be >= 1")
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: Any) -> SocialForceParams:
+        return _settings_from_json(cls, d, "crowd.params")
+
+
 @dataclass(frozen=True)
 class SocialForceCrowd:
-    """Initial state of a ``pysocialforce`` crowd (positions, velocities and goals)."""
+    """People walking to goals, moved by ``pysocialforce`` (module docstring).
+
+    Attributes
+    ----------
+    ids : (N,) int
+    position, velocity, goal : (N, 2)
+        Initial positions (m), velocities (m/s; the norm is the preferred speed) and goals.
+    groups : tuple of tuple of int
+        Groups of two or more (ids); everybody else walks alone.
+    cohesion, level : tuple
+        Pre-assigned ``C_tot`` and level per group.
+    entry : (N, 2) or None
+        Where each person re-enters after their group arrived (``params.respawn``).
+    params : SocialForceParams or None
+        None: the first version's setting (``pysocialforce``'s default forces, its
+        ``DesiredForce`` at 1.3 times the initial speed, 0.2 s steps, the robot a 0.3 m
+        person), kept so that saved scenarios replay as before and for comparison.
+    """
 
     ids: np.ndarray
     position: np.ndarray
@@ -180,24 +377,51 @@ class SocialForceCrowd:
     groups: tuple[tuple[int, ...], ...]      # ids
     cohesion: tuple[float, ...]              # per group
     level: tuple[str, ...]
+    entry: np.ndarray | None = None
+    params: SocialForceParams | None = None
     kind: str = field(default="social_force", init=False)
 
+    _PARAMS = SocialForceParams
+
     def to_json(self) -> dict[str, Any]:
-        return {"kind": self.kind, "ids": self.ids.tolist(), "position": self.position.tolist(),
-                "velocity": self.velocity.tolist(), "goal": self.goal.tolist(),
-                "groups": [list(g) for g in self.groups], "cohesion": list(self.cohesion),
-                "level": list(self.level)}
+        d = {"kind": self.kind, "ids": self.ids.tolist(), "position": self.position.tolist(),
+             "velocity": self.velocity.tolist(), "goal": self.goal.tolist(),
+             "groups": [list(g) for g in self.groups], "cohesion": list(self.cohesion),
+             "level": list(self.level)}
+        if self.entry is not None:
+            d["entry"] = self.entry.tolist()
+        if self.params is not None:
+            d["params"] = self.params.to_json()
+        return d
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> SocialForceCrowd:
+        extra: dict[str, Any] = {}
+        if d.get("entry") is not None:
+            extra["entry"] = _arr(d["entry"], (2,), "crowd.entry")
+        if d.get("params") is not None:
+            extra["params"] = cls._PARAMS.from_json(d["params"])
         return cls(np.asarray(d["ids"], int), _arr(d["position"], (2,), "crowd.position"),
                    _arr(d["velocity"], (2,), "crowd.velocity"),
                    _arr(d["goal"], (2,), "crowd.goal"),
                    tuple(tuple(int(i) for i in g) for g in d["groups"]),
-                   tuple(float(c) for c in d["cohesion"]), tuple(d["level"]))
+                   tuple(float(c) for c in d["cohesion"]), tuple(d["level"]), **extra)
 
 
-_CROWDS = {"linear": LinearCrowd, "replay": ReplayCrowd, "social_force": SocialForceCrowd}
+@dataclass(frozen=True)
+class OrcaCrowd(SocialForceCrowd):
+    """People walking to goals, moved by ORCA (RVO2): the same initial state as
+    :class:`SocialForceCrowd` (so the simulator hands its groups to the planners the same way)
+    with :class:`OrcaParams` instead."""
+
+    params: OrcaParams = field(default_factory=OrcaParams)
+    kind: str = field(default="orca", init=False)
+
+    _PARAMS = OrcaParams
+
+
+_CROWDS = {"linear": LinearCrowd, "replay": ReplayCrowd, "social_force": SocialForceCrowd,
+           "orca": OrcaCrowd}
 
 
 @dataclass(frozen=True)
@@ -216,7 +440,7 @@ class Scenario:
     heading: float
     walls: np.ndarray
     time_limit: float
-    crowd: LinearCrowd | ReplayCrowd | SocialForceCrowd
+    crowd: LinearCrowd | ReplayCrowd | SocialForceCrowd | OrcaCrowd
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", _arr([self.start], (2,), "scenario.start")[0])
@@ -460,31 +684,76 @@ def wall_of_people(members: int = 4, spacing: float = 1.3, x: float = 7.0,
                     time_limit, crowd)
 
 
-def reactive(peds: int, seed: int, params: CometParams | None = None, length: float = 20.0,
-             width: float = 8.0, time_limit: float = 60.0) -> Scenario:
-    """The corridor crowd moved by ``pysocialforce`` (groups keep together, people see the
-    robot). Each group walks to the far end of the corridor in its initial direction."""
+#: Goals of the reactive crowds lie this far beyond the corridor's ends (m), re-entry points
+#: one metre farther out, so that people re-entering do not appear among the arrivals.
+GOAL_BEYOND = 4.0
+
+
+def _walkers(peds: int, seed: int, params: CometParams | None, length: float, width: float,
+             time_limit: float) -> tuple[Scenario, dict[str, Any]]:
+    """The corridor's crowd as people walking to goals (the reactive scenarios' start).
+
+    Each group walks to the far end of the corridor in its initial direction (goals
+    ``GOAL_BEYOND`` beyond the end, at each member's lateral position, kept 0.5 m off the
+    walls); standing people stay where they are. A group re-enters (``entry``) one metre
+    beyond the other end, in its initial formation and lateral place.
+    """
     base = corridor(peds, seed, params, length, width, time_limit)
     lc = base.crowd
     P = lc.centre[lc.group] + lc.offset
     V = lc.velocity[lc.group]
-    goal = np.empty_like(P)
-    for k in range(P.shape[0]):
-        vx = V[k, 0]
-        if abs(vx) < 1e-9 and abs(V[k, 1]) < 1e-9:
-            goal[k] = P[k]                            # standing people stay
-        else:
-            gx = length + 4.0 if vx >= 0 else -4.0
-            goal[k] = [gx, float(np.clip(P[k, 1], -width / 2 + 0.5, width / 2 - 0.5))]
+    goal = P.copy()
+    entry = P.copy()
     groups, coh, lev = [], [], []
     for g in range(lc.centre.shape[0]):
-        ids = tuple(int(i) for i in lc.ids[lc.group == g])
+        m = lc.group == g
+        ids = tuple(int(i) for i in lc.ids[m])
         if len(ids) >= 2:
             groups.append(ids)
             coh.append(float(lc.cohesion[g]))
             lev.append(lc.level[g])
-    crowd = SocialForceCrowd(lc.ids.copy(), P, V, goal, tuple(groups), tuple(coh), tuple(lev))
+        vx, vy = lc.velocity[g]
+        if abs(vx) < 1e-9 and abs(vy) < 1e-9:
+            continue                                  # standing people stay (goal = place)
+        forward = vx >= 0
+        gx = length + GOAL_BEYOND if forward else -GOAL_BEYOND
+        goal[m, 0] = gx
+        goal[m, 1] = np.clip(P[m, 1], -width / 2 + 0.5, width / 2 - 0.5)
+        ex = -GOAL_BEYOND - 1.0 if forward else length + GOAL_BEYOND + 1.0
+        entry[m, 0] = P[m, 0] + ex - float(P[m, 0].mean())
+    data = {"ids": lc.ids.copy(), "position": P, "velocity": V, "goal": goal,
+            "groups": tuple(groups), "cohesion": tuple(coh), "level": tuple(lev),
+            "entry": entry}
+    return base, data
+
+
+def reactive(peds: int, seed: int, params: CometParams | None = None, length: float = 20.0,
+             width: float = 8.0, time_limit: float = 60.0, orca: OrcaParams | None = None
+             ) -> Scenario:
+    """The corridor crowd moved by ORCA (RVO2 through ``pyrvo``; CrowdNav's crowd model).
+
+    People are reciprocal among themselves and see the robot as an agent with its real radius
+    and velocity; groups keep their formation; the walls are ORCA obstacles (see
+    :class:`comet_opt.simulation.crowd.OrcaCrowdModel`). Each group walks to the far end of the
+    corridor in its initial direction and, with ``orca.respawn``, re-enters at the other end.
+    """
+    base, data = _walkers(peds, seed, params, length, width, time_limit)
+    crowd = OrcaCrowd(**data, params=OrcaParams() if orca is None else orca)
     return Scenario("reactive", seed, peds, base.start, base.goal, 0.0, base.walls,
+                    time_limit, crowd)
+
+
+def reactive_sfm(peds: int, seed: int, params: CometParams | None = None,
+                 length: float = 20.0, width: float = 8.0, time_limit: float = 60.0,
+                 social_force: SocialForceParams | None = None) -> Scenario:
+    """The corridor crowd moved by ``pysocialforce`` with its group and wall forces and the
+    robot as an agent with its real radius and velocity, set so that people do not overlap
+    (:class:`SocialForceParams`, :class:`comet_opt.simulation.crowd.BodySocialForceCrowdModel`).
+    Goals and re-entry as in :func:`reactive`."""
+    base, data = _walkers(peds, seed, params, length, width, time_limit)
+    sp = SocialForceParams() if social_force is None else social_force
+    crowd = SocialForceCrowd(**data, params=sp)
+    return Scenario("reactive-sfm", seed, peds, base.start, base.goal, 0.0, base.walls,
                     time_limit, crowd)
 
 
@@ -546,6 +815,8 @@ def make_scenario(name: str, size: int, seed: int, params: CometParams | None = 
         return open_field(size, seed, params)
     if name == "reactive":
         return reactive(size, seed, params)
+    if name == "reactive-sfm":
+        return reactive_sfm(size, seed, params)
     if name == "replay":
         if data_dir is None:
             raise ValueError("data_dir: the replay scenario needs the data directory")

@@ -140,7 +140,7 @@ def run_trial(scenario: Scenario, planner: Planner, limits: RobotLimits,
     cfg = SimConfig() if config is None else config
     dt = cfg.dt
     model = Unicycle(dt, "exact")
-    crowd = build_crowd(scenario, dt, cfg.person_radius)
+    crowd = build_crowd(scenario, dt, cfg.person_radius, robot_radius=limits.radius)
     groups = scenario_groups(scenario)
     ids = np.asarray(crowd.ids, int)
     steps = int(math.ceil(scenario.time_limit / dt))
