@@ -498,7 +498,8 @@ class BodySocialForce:
     distance ``d`` instead of the gap, one radius for all, and ``theta`` left unwrapped: when
     the two directions straddle +-pi the difference is near +-2 pi and that pair's force
     vanishes (and the sideways term flips), which lets people walk into each other and into
-    the robot. ``A_j`` is ``A`` times ``robot_factor`` for the robot.
+    the robot. ``A_j`` is ``A`` times ``robot_factor`` for the robot and ``A`` times
+    ``within_group_social`` between members of one group (whose spacing the group forces set).
 
     Moussaïd's force is about the relative motion: two people whose paths pass 0.5 m apart
     (centres) feel almost nothing and walk into each other's bodies. Helbing, Farkas & Vicsek
@@ -508,13 +509,16 @@ class BodySocialForce:
     """
 
     def __init__(self, peds, radius: np.ndarray, params, robot: int | None,
-                 active: np.ndarray) -> None:
+                 active: np.ndarray, groups: list[list[int]] = ()) -> None:
         self.peds = peds
         self.radius = np.asarray(radius, float)
         self.p = params
-        A = np.full(self.radius.size, params.social_factor)
+        N = self.radius.size
+        A = np.full((N, N), params.social_factor)
         if robot is not None:
-            A[robot] *= params.robot_factor
+            A[:, robot] *= params.robot_factor
+        for g in groups:
+            A[np.ix_(g, g)] *= params.within_group_social
         self.A = A
         self.active = active                # (N,) bool, shared with the model
 
@@ -533,7 +537,7 @@ class BodySocialForce:
         theta = _wrap(np.arctan2(e[..., 1], e[..., 0]) - np.arctan2(t[..., 1], t[..., 0]))
         gap = d - self.radius[:, None] - self.radius[None, :]
         with np.errstate(over="ignore"):
-            mag = self.A[None, :] * np.exp(-gap / B)
+            mag = self.A * np.exp(-gap / B)
         along = np.exp(-np.square(p.n_prime * B * theta))
         side = np.sign(theta) * np.exp(-np.square(p.n * B * theta))
         n_t = np.stack([-t[..., 1], t[..., 0]], -1)
@@ -645,7 +649,7 @@ class BodySocialForceCrowdModel:
             f.init(self.sim, cfg)
             f.factor = factor                  # Config() reads a 0 as "unset"
             forces.append(f)
-        forces.append(BodySocialForce(peds, radius, p, n, self.active))
+        forces.append(BodySocialForce(peds, radius, p, n, self.active, groups))
         points = np.vstack(self.sim.env.obstacles) if self.sim.env.obstacles else np.zeros((0, 2))
         forces.append(WallForce(peds, points, p.obstacle_factor, p.obstacle_sigma,
                                 p.obstacle_threshold, self.active))

@@ -241,6 +241,7 @@ class OrcaParams:
         An arrived group re-enters at the other end of the corridor (``entry``) as soon as
         that place is clear, so that the crowd's density stays the same for the whole trial
         (the linear corridor wraps round for the same reason); absent (NaN) while waiting.
+        Without it an arrived group leaves the scene (absent from then on).
     """
 
     neighbor_dist: float = 10.0
@@ -292,6 +293,10 @@ class SocialForceParams:
         Moussaïd's interaction constants (2.0, 0.35, 2, 3).
     robot_factor : float
         Scale of the robot's interaction force on people (1: people treat it like a person).
+    within_group_social : float
+        Scale of the interaction force between members of one group (``pysocialforce``: 1).
+        0: inside a group the group forces set the spacing; with 1 the strangers' repulsion
+        pushed members to 1.9 times their initial distance from the group's centroid.
     body_factor, body_range : float
         Helbing, Farkas & Vicsek (2000)'s isotropic body repulsion ``A_b exp(-gap / B_b)``
         (their 2000 N over 80 kg = 25 m/s^2, and 0.08 m).
@@ -303,8 +308,10 @@ class SocialForceParams:
         ``pysocialforce``'s wall force (10, 0.2 m, 3 m).
     group_coherence, group_repulsion, group_repulsion_threshold, group_gaze : float
         ``pysocialforce``'s group forces (``GroupCoherenceForceAlt``, ``GroupRepulsiveForce``,
-        ``GroupGazeForceAlt``); the repulsion threshold (m, centre distance) must exceed two
-        body radii (``pysocialforce``'s 0.55 m is below 0.6 m).
+        ``GroupGazeForceAlt``). Coherence 3: the value of its default configuration's
+        ``group_coherence_force``, which its ``...Alt`` class never reads (its configuration
+        key is the class name) and so runs at 1. The repulsion threshold (m, centre
+        distance) must exceed two body radii (``pysocialforce``'s 0.55 m is below 0.6 m).
     arrive_dist : float
         As :class:`OrcaParams`.
     respawn : bool
@@ -320,13 +327,14 @@ class SocialForceParams:
     n: float = 2.0
     n_prime: float = 3.0
     robot_factor: float = 1.0
+    within_group_social: float = 0.0
     body_factor: float = 25.0
     body_range: float = 0.08
     contact_stiffness: float = 50.0
     obstacle_factor: float = 10.0
     obstacle_sigma: float = 0.2
     obstacle_threshold: float = 3.0
-    group_coherence: float = 1.0
+    group_coherence: float = 3.0
     group_repulsion: float = 1.0
     group_repulsion_threshold: float = 0.8
     group_gaze: float = 1.0
@@ -336,7 +344,7 @@ class SocialForceParams:
     def __post_init__(self) -> None:
         _check_settings(self, "crowd.params",
                         non_negative=("contact_stiffness", "robot_factor", "group_coherence",
-                                      "body_factor",
+                                      "body_factor", "within_group_social",
                                       "group_repulsion", "group_gaze", "obstacle_factor"))
         if self.max_speed_factor < 1.0:
             raise ValueError("crowd.params.max_speed_factor: must be >= 1")
