@@ -191,9 +191,23 @@ def contact_episodes(tr, robot_radius: float, person_radius: float) -> list[dict
     return out
 
 
+def _simulate(spec: TrialSpec):
+    """``simulate_spec``, and the same for ``reactive-v1`` (not a named scenario)."""
+    config = EvalConfig()
+    if spec.scenario != "reactive-v1":
+        return simulate_spec(spec, config)
+    from comet_opt.planners import PlannerContext, make_planner
+    from comet_opt.simulation.simulator import SimConfig
+
+    ctx = PlannerContext(LIMITS, config.dt, config.comet_params(), seed=spec.seed)
+    sc = _v1(spec.peds, spec.seed, 60.0)
+    return run_trial(sc, make_planner(spec.planner, ctx), LIMITS, SimConfig(dt=config.dt),
+                     spec.planner)
+
+
 def planner_row(spec: TrialSpec) -> dict:
     t0 = time.process_time()
-    tr = simulate_spec(spec, EvalConfig())
+    tr = _simulate(spec)
     cpu = time.process_time() - t0
     eps = contact_episodes(tr, tr.robot_radius, tr.person_radius)
     people = [e for e in eps if e["what"] == "person"]
@@ -208,7 +222,7 @@ def planner_row(spec: TrialSpec) -> dict:
         "walk_in_only": bool(eps) and not any(e["at_fault"] for e in eps),
         "episodes": eps, "between_samples_only": bool(gap < 0 and not people),
         "crowd_overlap": crowd_overlap(tr.position, tr.people_position, tr.person_radius),
-        "duration": float(tr.t[-1]), "cpu_s": cpu,
+        "min_gap": gap, "duration": float(tr.t[-1]), "cpu_s": cpu,
     }
 
 
@@ -257,7 +271,7 @@ def print_planner_table(rows: list[dict]) -> None:
     print(f"\n{'scenario':13s} {'peds':>4s} {'planner':10s} {'n':>3s} {'success':>7s} "
           f"{'collision (95% CI)':>19s} {'at-fault':>19s} {'walk-in only':>12s} "
           f"{'episodes':>8s} {'at-fault':>8s} {'wall':>4s} {'t med':>5s} {'x med':>5s} "
-          f"{'cv dev med':>10s} {'overlap':>7s}")
+          f"{'cv dev med':>10s} {'overlap':>7s} {'gap med':>7s}")
     keys = dict.fromkeys((r["scenario"], r["peds"], r["planner"]) for r in rows)
     for sc, peds, pl in keys:
         rs = [r for r in rows if (r["scenario"], r["peds"], r["planner"]) == (sc, peds, pl)]
@@ -272,7 +286,8 @@ def print_planner_table(rows: list[dict]) -> None:
               f"{len(eps):8d} {sum(e['at_fault'] for e in eps):8d} "
               f"{sum(e['what'] == 'wall' for e in eps):4d} "
               f"{_median([e['t'] for e in pe]):>5s} {_median([e['x'] for e in pe]):>5s} "
-              f"{_median(dev):>10s} {statistics.mean(r['crowd_overlap'] for r in rs):7.4f}")
+              f"{_median(dev):>10s} {statistics.mean(r['crowd_overlap'] for r in rs):7.4f} "
+              f"{_median([r['min_gap'] for r in rs]):>7s}")
 
 
 def main() -> None:
@@ -284,7 +299,8 @@ def main() -> None:
     ap.add_argument("--ablations", action="store_true")
     ap.add_argument("--no-crowd", action="store_true", help="skip the stand-still checks")
     ap.add_argument("--planners", nargs="*", default=[])
-    ap.add_argument("--scenarios", nargs="*", default=["reactive", "reactive-sfm"])
+    ap.add_argument("--scenarios", nargs="*", default=["reactive", "reactive-sfm"],
+                    help="named scenarios, or reactive-v1 (the first pysocialforce setting)")
     ap.add_argument("--peds", type=int, nargs="*", default=[20, 40])
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--jobs", type=int, default=1)

@@ -39,7 +39,8 @@ def _default_data_dir() -> str:
 def add_arguments(parser) -> None:
     parser.add_argument("--preset", choices=sorted(PRESETS), default="quick",
                         help="named sweep (default quick; table3 = the paper's full sweep)")
-    parser.add_argument("--scenario", choices=["corridor", "open", "reactive", "replay"],
+    parser.add_argument("--scenario",
+                        choices=["corridor", "open", "reactive", "reactive-sfm", "replay"],
                         help="scenario (default from the preset: corridor)")
     parser.add_argument("--peds", type=int, nargs="+", metavar="N",
                         help="crowd sizes (people; groups for 'open'; ignored by 'replay')")

@@ -254,9 +254,6 @@ class _Legs:
         grouped = {slot[i] for g in crowd.groups for i in g}
         self.members = [np.array([slot[i] for i in g], int) for g in crowd.groups]
         self.members += [np.array([k]) for k in range(n) if k not in grouped]
-        self.group_of = np.zeros(n, int)
-        for g, m in enumerate(self.members):
-            self.group_of[m] = g
         self.speed = np.hypot(*np.asarray(crowd.velocity, float).reshape(-1, 2).T)
         self.goal = np.asarray(crowd.goal, float).reshape(-1, 2).copy()
         self.entry = None if crowd.entry is None else np.asarray(crowd.entry, float)
@@ -313,7 +310,8 @@ class _Legs:
         return pref * cap[:, None]
 
     def arrived(self, P: np.ndarray) -> list[int]:
-        """Groups present and walking whose centroid reached (or passed) their goal."""
+        """Groups present and walking whose centroid or one of whose members reached (or
+        passed) their goal."""
         _, C = self.heading(P)
         out = []
         for g, m in enumerate(self.members):

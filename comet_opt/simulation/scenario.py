@@ -216,8 +216,10 @@ class OrcaParams:
     neighbor_dist : float
         Agents farther than this (m, centre to centre) are not considered (CrowdNav: 10).
     max_neighbors : int
-        Nearest neighbours considered (CrowdNav: 10, for five humans; here 20: with 10, in a
-        50-person corridor the robot was not among a person's 10 nearest until 1.4 m away).
+        Nearest neighbours considered (CrowdNav: 10, for five humans; here 20). With 10, in a
+        50-person corridor the robot may not be among a person's 10 nearest until 1.4 m away:
+        a robot standing there 60 s was touched in 0.10-0.40 of 20 trials (margin 0.05-0.01),
+        with 20 in none.
     time_horizon : float
         ORCA's horizon against other agents, people and the robot (s; CrowdNav: 5).
     time_horizon_obst : float
@@ -225,8 +227,9 @@ class OrcaParams:
     margin : float
         Added to every body radius, people's and the robot's, inside ORCA only (m; CrowdNav
         adds 0.01): where ORCA's linear program is infeasible (a jam) RVO2 minimises the
-        largest penetration of the ORCA discs, and this keeps the real discs apart then (with
-        0.01, 2 % of the steps near a standing robot had two people 1-3 cm into each other).
+        largest penetration of the ORCA discs, and this keeps the real discs apart then. With
+        0.01, at 50 people, two people were 1-3 cm into each other near a standing robot in
+        up to 3 % of a trial's samples (0.2-0.3 % on average over 20 trials), with 0.05 never.
     max_speed_factor : float
         Top speed of a walker = this times their preferred speed (room to catch up with the
         group or to step round someone).
@@ -236,7 +239,8 @@ class OrcaParams:
         Gain (1/s) of the pull of each group member towards their place in the group's
         formation (around the members' centroid, turned with the group's heading).
     arrive_dist : float
-        A group has arrived when its centroid is this close to its goal (m).
+        A group has arrived when its centroid, or one of its members, is this close to the
+        goal (m).
     respawn : bool
         An arrived group re-enters at the other end of the corridor (``entry``) as soon as
         that place is clear, so that the crowd's density stays the same for the whole trial
