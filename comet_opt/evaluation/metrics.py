@@ -27,7 +27,8 @@ from comet_opt.core.types import wrap_angle
 __all__ = ["average_deviation_deg", "path_length", "normalized_path_length", "halted_mask",
            "freeze_mask", "freeze_events", "time_to_goal", "success", "min_gap",
            "group_intrusions", "smoothness", "Contact", "contact_episodes", "wall_gaps",
-           "no_admissible_mask", "trial_metrics", "METRIC_COLUMNS", "AT_FAULT_SPEED"]
+           "no_admissible_mask", "crowd_overlap", "trial_metrics", "METRIC_COLUMNS",
+           "AT_FAULT_SPEED"]
 
 #: Columns of one trial row, in CSV order (after scenario, peds, planner, seed).
 METRIC_COLUMNS = ("success", "collision", "frozen", "freeze_events", "avg_deviation_deg",
@@ -35,7 +36,7 @@ METRIC_COLUMNS = ("success", "collision", "frozen", "freeze_events", "avg_deviat
                   "intrusions_medium", "intrusions_high", "rms_lin_acc", "rms_ang_acc",
                   "rms_lin_jerk", "rms_ang_jerk", "infeasible_steps", "fallback_steps",
                   "duration", "collision_people", "collision_wall", "collision_at_fault",
-                  "walk_ins", "no_admissible_steps", "success_collision_free")
+                  "walk_ins", "no_admissible_steps", "success_collision_free", "crowd_overlap")
 #: Speed (m/s) above which the robot is moving at the first instant of a contact (SPEC §7).
 AT_FAULT_SPEED = 0.05
 
@@ -446,6 +447,58 @@ def no_admissible_mask(position: np.ndarray, heading: np.ndarray, v: np.ndarray,
     return out
 
 
+def crowd_overlap(robot_positions: np.ndarray, people_positions: np.ndarray,
+                  person_radius: float, near: float = 3.0) -> float:
+    """Share of samples in which two people overlap near the robot (a crowd-model check).
+
+    A sample counts when some pair of present people has a centre distance below
+    ``2 * person_radius`` and at least one of the two is within ``near`` (m) of the robot.
+    The share is taken over all ``T`` samples (NaN when there are none); absent people (NaN
+    rows) are ignored. It measures the crowd model, not the planner: people who walk through
+    each other beside the robot make its collisions meaningless.
+
+    Parameters
+    ----------
+    robot_positions : (T, 2) array
+        Robot positions (m).
+    people_positions : (T, N, 2) array
+        Person positions (m), NaN where absent.
+    person_radius : float
+        Body radius of a person (m).
+    near : float
+        Distance (m) from the robot within which an overlap counts.
+
+    Examples
+    --------
+    Two people 0.5 m apart (radius 0.3 m: overlapping) 1 m from the robot in the first
+    sample, 2.5 m from the robot's new place (beyond ``near = 2``) in the second, with a third
+    person absent throughout:
+
+    >>> R = np.array([[0.0, 0.0], [-1.5, 0.0]])
+    >>> P = np.array([[[1.0, 0.0], [1.5, 0.0], [np.nan, np.nan]]] * 2)
+    >>> crowd_overlap(R, P, 0.3, near=2.0)
+    0.5
+    """
+    R = np.asarray(robot_positions, float).reshape(-1, 2)
+    T = R.shape[0]
+    if T == 0:
+        return math.nan
+    P = np.asarray(people_positions, float).reshape(T, -1, 2)
+    contact = 2.0 * float(person_radius)
+    hits = 0
+    for k in range(T):
+        Q = P[k][np.all(np.isfinite(P[k]), axis=1)]
+        if Q.shape[0] < 2:
+            continue
+        close = np.hypot(*(Q - R[k]).T) <= near
+        if not close.any():
+            continue
+        d = np.hypot(*(Q[close][:, None, :] - Q[None, :, :]).transpose(2, 0, 1))
+        d[np.arange(d.shape[0]), np.flatnonzero(close)] = np.inf     # a person and itself
+        hits += bool(np.any(d < contact))
+    return hits / T
+
+
 def group_intrusions(robot: np.ndarray, people: np.ndarray, people_ids: np.ndarray,
                      groups: Sequence[tuple[Sequence[int], str]], robot_radius: float
                      ) -> dict[str, int]:
@@ -553,5 +606,6 @@ def trial_metrics(tr, static_speed: float = 0.1) -> dict[str, float | int | bool
         "walk_ins": sum(not e.at_fault for e in episodes),
         "no_admissible_steps": no_adm,
         "success_collision_free": bool(reached and not episodes),
+        "crowd_overlap": crowd_overlap(tr.position, tr.people_position, tr.person_radius),
     }
     return row
