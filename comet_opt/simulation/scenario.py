@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from comet_opt.core.params import CometParams
+from comet_opt.core.planning import KnownGroup
 
 __all__ = ["LinearCrowd", "ReplayCrowd", "SocialForceCrowd", "OrcaCrowd", "OrcaParams",
            "SocialForceParams", "Scenario", "SCENARIOS", "REPLAY_SEQUENCES", "corridor",
@@ -109,6 +110,16 @@ class LinearCrowd:
     reflect_y: bool = True
     kind: str = field(default="linear", init=False)
 
+    def known_groups(self) -> tuple[KnownGroup, ...]:
+        """The groups of two or more with their pre-assigned cohesion and level."""
+        out = []
+        for g in range(self.centre.shape[0]):
+            ids = tuple(int(i) for i in self.ids[self.group == g])
+            if len(ids) >= 2:
+                coh = None if math.isnan(self.cohesion[g]) else float(self.cohesion[g])
+                out.append(KnownGroup(ids, coh, self.level[g]))
+        return tuple(out)
+
     def to_json(self) -> dict[str, Any]:
         return {"kind": self.kind, "ids": self.ids.tolist(), "group": self.group.tolist(),
                 "offset": self.offset.tolist(), "centre": self.centre.tolist(),
@@ -154,6 +165,10 @@ class ReplayCrowd:
     velocity: np.ndarray
     groups: tuple[tuple[int, ...], ...]
     kind: str = field(default="replay", init=False)
+
+    def known_groups(self) -> tuple[KnownGroup, ...]:
+        """The annotated groups (membership only: planners compute their cohesion)."""
+        return tuple(KnownGroup(g, None, None) for g in self.groups)
 
     @property
     def ids(self) -> np.ndarray:
@@ -395,6 +410,11 @@ class SocialForceCrowd:
 
     _PARAMS = SocialForceParams
 
+    def known_groups(self) -> tuple[KnownGroup, ...]:
+        """The groups with their pre-assigned cohesion and level."""
+        return tuple(KnownGroup(g, coh, lev)
+                     for g, coh, lev in zip(self.groups, self.cohesion, self.level, strict=True))
+
     def to_json(self) -> dict[str, Any]:
         d = {"kind": self.kind, "ids": self.ids.tolist(), "position": self.position.tolist(),
              "velocity": self.velocity.tolist(), "goal": self.goal.tolist(),
@@ -422,9 +442,8 @@ class SocialForceCrowd:
 
 @dataclass(frozen=True)
 class OrcaCrowd(SocialForceCrowd):
-    """People walking to goals, moved by ORCA (RVO2): the same initial state as
-    :class:`SocialForceCrowd` (so the simulator hands its groups to the planners the same way)
-    with :class:`OrcaParams` instead."""
+    """People walking to goals, moved by ORCA (RVO2): the same initial state (and JSON
+    layout) as :class:`SocialForceCrowd`, with :class:`OrcaParams` instead."""
 
     params: OrcaParams = field(default_factory=OrcaParams)
     kind: str = field(default="orca", init=False)

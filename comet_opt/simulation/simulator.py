@@ -23,7 +23,7 @@ from comet_opt.models.profiles import RobotProfile
 from comet_opt.models.unicycle import Unicycle
 
 from .crowd import build_crowd
-from .scenario import LinearCrowd, ReplayCrowd, Scenario, SocialForceCrowd
+from .scenario import Scenario
 
 __all__ = ["SimConfig", "Trajectory", "run_trial", "scenario_groups"]
 
@@ -109,21 +109,9 @@ class Trajectory:
 
 
 def scenario_groups(scenario: Scenario) -> tuple[KnownGroup, ...]:
-    """The scenario's groups of two or more with their pre-assigned cohesion and level."""
-    c = scenario.crowd
-    out: list[KnownGroup] = []
-    if isinstance(c, LinearCrowd):
-        for g in range(c.centre.shape[0]):
-            ids = tuple(int(i) for i in c.ids[c.group == g])
-            if len(ids) >= 2:
-                coh = None if math.isnan(c.cohesion[g]) else float(c.cohesion[g])
-                out.append(KnownGroup(ids, coh, c.level[g]))
-    elif isinstance(c, SocialForceCrowd):
-        out = [KnownGroup(g, coh, lev)
-               for g, coh, lev in zip(c.groups, c.cohesion, c.level, strict=True)]
-    elif isinstance(c, ReplayCrowd):
-        out = [KnownGroup(g, None, None) for g in c.groups]
-    return tuple(out)
+    """The scenario's groups of two or more with their pre-assigned cohesion and level (each
+    crowd type knows its own: ``crowd.known_groups()``)."""
+    return scenario.crowd.known_groups()
 
 
 def _apply_limits(cmd: Command, v: float, w: float, limits: RobotProfile, dt: float
