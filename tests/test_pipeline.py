@@ -219,3 +219,28 @@ def test_old_module_paths_still_import_with_a_deprecation_warning(old, new, name
                for w in caught)
     assert getattr(mod, name) is getattr(importlib.import_module(new), name)
     assert importlib.import_module(new).__spec__.name == new     # the real module untouched
+
+
+def test_mpc_comet_keeps_people_out_where_they_will_be_along_its_3_s_horizon():
+    # a person crossing the robot's way from the right at 0.8 m/s: at t ~ 2 s they are where
+    # a straight plan would be, so the plan must bend round their *predicted* positions
+    ctx = PlannerContext(TB2, 0.2, CometParams(t_h=3.0, constraint="path"))
+    planner = make_planner("mpc-comet", ctx)
+    assert planner.options.horizon * ctx.dt >= 3.0
+    walker = Person(1, [1.6, -1.6], [0.0, 0.8])
+    for k in range(3):                            # a few steps: the warm start settles
+        planner.step(Observation(0.2 * k, [0.1 * k, 0.0], 0.0, 0.5, 0.0, [8.0, 0.0],
+                                 (Person(1, walker.position + walker.velocity * 0.2 * k,
+                                         walker.velocity),), (), None, 0.2))
+    plan = planner.last_result.trajectory                  # (N + 1, 5): stage 0 = now
+    N = planner.options.horizon
+    t = 0.2 * np.arange(1, N + 1)
+    now = walker.position + walker.velocity * 0.4
+    predicted = now[None] + walker.velocity[None] * t[:, None]
+    clear = np.hypot(*(plan[1:, :2] - predicted).T) - (TB2.radius + 0.3)
+    assert clear.min() > -0.02                     # the plan keeps clear of the predicted path
+    # ... and it is shaped by it: somewhere beyond the first second the constraint is tight
+    # against the predicted position, where the person's *current* position is far away
+    k = int(np.argmin(clear))
+    assert t[k] >= 1.0 and clear[k] < 0.15
+    assert np.hypot(*(plan[k + 1, :2] - now)) - (TB2.radius + 0.3) > 0.5

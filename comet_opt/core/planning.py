@@ -130,7 +130,8 @@ class Observation:
         object.__setattr__(self, "people", people)
         if self.groups is not None:
             object.__setattr__(self, "groups", tuple(self.groups))
-        walls = np.asarray(self.walls, dtype=float).reshape(-1, 2, 2)
+        walls = np.zeros((0, 2, 2)) if self.walls is None else \
+            np.asarray(self.walls, dtype=float).reshape(-1, 2, 2)
         object.__setattr__(self, "walls", walls)
         for name in ("time", "heading", "v", "omega", "dt"):
             value = getattr(self, name)
@@ -155,8 +156,7 @@ class Observation:
         """From a :class:`RobotState` (its speed is the velocity along the heading)."""
         h = robot.heading
         v = float(robot.velocity[0] * math.cos(h) + robot.velocity[1] * math.sin(h))
-        return cls(time, robot.position, h, v, omega, robot.goal, people, groups,
-                   np.zeros((0, 2, 2)) if walls is None else walls, dt)
+        return cls(time, robot.position, h, v, omega, robot.goal, people, groups, walls, dt)
 
     @property
     def w(self) -> float:

@@ -39,7 +39,8 @@ class MPCCometOptions(DeviationOptions):
     Attributes
     ----------
     horizon : int
-        MPC stages (of the control period each).
+        MPC stages (of the control period each): 15 x 0.2 s = 3 s, which covers braking from
+        the TurtleBot 2's top speed (2.3 s at 0.3 m/s^2) plus a reaction period.
     backend : str
         MPC backend (:func:`comet_opt.solvers.mpc.available_backends`).
     near : float
@@ -48,7 +49,7 @@ class MPCCometOptions(DeviationOptions):
         Let the MPC back away, down to the profile's ``max_reverse``.
     """
 
-    horizon: int = 10
+    horizon: int = 15
     backend: str = "rti-daqp"
     near: float = 3.0
     reverse: bool = False
@@ -74,6 +75,7 @@ class MPCComet(SteeredPlanner):
 
         super().__init__(context, options)
         o = self.options
+        self.last_result = None
         self.controller = MPCController(context.robot, MPCSettings(
             N=o.horizon, dt=context.dt, backend=o.backend, time_budget=1.0,
             v_min=None if o.reverse else 0.0))
@@ -100,6 +102,7 @@ class MPCComet(SteeredPlanner):
         cmd = self.controller.step(MPCObservation(
             state, r.goal, res, zones, vel if zones else None, people=near,
             people_radii=person_radii(near, self.context.person_radius) if near else None))
+        self.last_result = cmd                   # the plan behind the command (MPCResult)
         admissible = window_admissible(obs, self.robot, person_radius=self.context.person_radius)
         mode = "frozen" if not admissible else ("brake" if cmd.fallback else res.mode)
         phi = 0.0 if res.phi is None or res.mode == "free" else float(res.phi)
