@@ -128,3 +128,15 @@ def test_the_report_labels_every_metric_and_plugins_get_their_own_colours(tmp_pa
         assert label in text
     colours = planner_colours(["dwa", "crawl", "mine", "dwa-comet"])
     assert len(set(colours.values())) == 4 and colours["dwa"] == "tab:red"
+
+
+def test_paper_numbers_only_beside_the_corridor_and_counts_never_below_zero():
+    from comet_opt.evaluation.report import cell_stats, table3_markdown
+
+    rows = [{"planner": "dwa-comet", "peds": 20, "success": 1.0, "avg_deviation_deg": 10.0 + k,
+             "frozen": 0.0, "path_length_norm": 1.1, "collision_at_fault": 0.0,
+             "success_collision_free": 1.0, "walk_ins": float(k == 0)} for k in range(5)]
+    assert "(*44.31*)" in table3_markdown(rows, ["dwa-comet"], [20], "corridor")
+    assert "(*" not in table3_markdown(rows, ["dwa-comet"], [20], "reactive")
+    assert cell_stats([0, 0, 0, 0, 1], nonnegative=True)["lo"] == 0.0
+    assert cell_stats([0, 0, 0, 0, 1])["lo"] < 0.0

@@ -151,8 +151,17 @@ def read_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
     return out
 
 
-def cell_stats(values: Sequence[float], rate: bool = False) -> dict[str, float]:
-    """Mean and 95 % confidence interval of finite values (Wilson interval for a rate)."""
+#: Metrics that cannot be negative: their t interval is cut at 0.
+NONNEGATIVE = ("walk_ins", "no_admissible_steps", "freeze_events", "crowd_overlap",
+               "intrusions_low", "intrusions_medium", "intrusions_high", "infeasible_steps",
+               "fallback_steps", "avg_deviation_deg", "time_to_goal", "rms_lin_acc",
+               "rms_ang_acc", "rms_lin_jerk", "rms_ang_jerk", "duration")
+
+
+def cell_stats(values: Sequence[float], rate: bool = False,
+               nonnegative: bool = False) -> dict[str, float]:
+    """Mean and 95 % confidence interval of finite values (Wilson interval for a rate; a
+    Student t interval otherwise, cut at 0 for a quantity that cannot be negative)."""
     x = np.asarray([v for v in values if v is not None and np.isfinite(v)], float)
     n = x.size
     if n == 0:
@@ -169,7 +178,7 @@ def cell_stats(values: Sequence[float], rate: bool = False) -> dict[str, float]:
     from scipy.stats import t
 
     h = float(t.ppf(0.975, n - 1)) * float(x.std(ddof=1)) / math.sqrt(n)
-    return {"n": n, "mean": m, "lo": m - h, "hi": m + h}
+    return {"n": n, "mean": m, "lo": max(0.0, m - h) if nonnegative else m - h, "hi": m + h}
 
 
 def summarise(rows: Sequence[Mapping[str, Any]], metrics: Sequence[str]
@@ -182,7 +191,8 @@ def summarise(rows: Sequence[Mapping[str, Any]], metrics: Sequence[str]
     for (p, n), rs in cells.items():
         for m in metrics:
             use = [r for r in rs if bool(r["success"])] if m in ON_SUCCESS else rs
-            out[(p, n, m)] = cell_stats([float(r[m]) for r in use], m in RATES)
+            out[(p, n, m)] = cell_stats([float(r[m]) for r in use], m in RATES,
+                                        m in NONNEGATIVE)
     return out
 
 
@@ -206,7 +216,7 @@ BEYOND = (("success", 2), ("collision", 2), ("collision_people", 2), ("collision
 
 
 def table3_markdown(rows: Sequence[Mapping[str, Any]], planners: Sequence[str],
-                    sizes: Sequence[int]) -> str:
+                    sizes: Sequence[int], scenario: str = "corridor") -> str:
     """The Table III layout: metric x planner rows, crowd sizes as columns, paper in italics.
 
     Freezing is the halted rate; the at-fault collision rate and the collision-free success
@@ -226,7 +236,7 @@ def table3_markdown(rows: Sequence[Mapping[str, Any]], planners: Sequence[str],
             for n in sizes:
                 c = _cell(stats.get((p, n, m), {"n": 0, "mean": math.nan}), digits[m])
                 paper = PAPER_TABLE3.get(m, {}).get(p)
-                if paper is not None and n in PAPER_SIZES:
+                if paper is not None and n in PAPER_SIZES and scenario == "corridor":
                     c += f" (*{paper[PAPER_SIZES.index(n)]:g}*)"
                 cells.append(c)
             lines.append(f"| {LABELS[m]} | {p} | " + " | ".join(cells) + " |")
@@ -384,7 +394,7 @@ def write_report(rows: Sequence[Mapping[str, Any]], out: str | os.PathLike,
              "trajectories (SPEC §7): freezing = halted for at least 1 s away from the goal; a "
              "collision is at fault when the robot moved faster than 0.05 m/s towards the "
              "person or wall at the first instant of contact, else a walk-in.", "",
-             table3_markdown(rows, planners, sizes), ""]
+             table3_markdown(rows, planners, sizes, scenario), ""]
     if notes:
         lines += [notes, ""]
     for f in figures:
