@@ -32,7 +32,7 @@ a diagnostic). **Deadline**: if the plan requested at one tick is not there at t
 tick publishes the braking command (toward zero within the limits) and the late plan is
 discarded. Between ticks a watchdog check (:data:`WATCH_RATE`) stops the robot as soon as data
 go stale; their age counts from receipt, or from the stamp when that is earlier and the clocks
-agree (:data:`CLOCK_AGREEMENT`). SIGINT/SIGTERM always end the node within about 1.5 s.
+agree (:data:`CLOCK_AGREEMENT`). SIGINT/SIGTERM end the node within about 0.3 s (:func:`main`).
 
 Stop commands (cases 1, 3, 5's exception and shutdown) are exactly zero.
 """
@@ -80,13 +80,17 @@ from .safety import EmergencyStopLatch, Watchdog, limit_command
 from .settings import NODE_NAME, PlannerNodeSettings, SettingsError, declared_defaults
 from .tracking import BoundedDetections, PoseArrayTracker, bound_detections
 
-__all__ = ["CometPlannerNode", "build_planner", "predict_path", "main", "WATCH_RATE",
-           "CLOCK_AGREEMENT"]
+__all__ = ["CometPlannerNode", "build_planner", "predict_path", "main", "run", "WATCH_RATE",
+           "CLOCK_AGREEMENT", "STOP_CONFIRM", "STOP_REPEAT"]
 
 #: Rate (Hz) of the watchdog check between command ticks (when the command rate is lower).
 WATCH_RATE = 50.0
 #: Largest difference (s) between a message's stamp and its receipt for the stamp to count.
 CLOCK_AGREEMENT = 0.1
+#: At shutdown the zero command is confirmed for at most this long (s) ...
+STOP_CONFIRM = 0.1
+#: ... and published again every this many seconds until acknowledged (:meth:`stop_robot`).
+STOP_REPEAT = 0.02
 
 
 def build_planner(settings: PlannerNodeSettings):
@@ -521,41 +525,55 @@ class CometPlannerNode(Node):
         self._marker_pub.publish(scene_markers(scene, path, self.settings.frame_id, now,
                                                method=getattr(self.planner, "method", "comet")))
 
-    def stop_robot(self, reason: str = "shutdown", timeout: float = 0.5) -> None:
-        """Publish a zero command (the last one: nothing is published after it) and wait (up
-        to ``timeout`` s) until subscribers have it."""
+    def stop_robot(self, reason: str = "shutdown", timeout: float = STOP_CONFIRM) -> None:
+        """Publish a zero command (the last one: no command follows it but its repeats) and
+        confirm it, for at most ``timeout`` s.
+
+        The zero is published again every :data:`STOP_REPEAT` s until every subscriber has
+        acknowledged it or ``timeout`` has passed. Waiting for the acknowledgement alone does
+        not confirm anything quickly: Fast DDS (the default RMW) acknowledges a reliable sample
+        only on its writer's periodic heartbeat, 0.7-2.7 s later on this machine, so a 0.5 s
+        wait always ran out; each repeat is instead a fresh delivery of the zero (a reader whose
+        queue was full misses one sample, not all), and an RMW that acknowledges at once (Cyclone
+        DDS) ends the wait after the first.
+        """
         with self._lock:
             self._publish(0.0, 0.0, final=True)
             self._reason = reason
             self._pending = None
             self._closed = True
         self._status("warn", f"stopped: {reason}", {"state": "stopped", "reason": reason})
-        try:
-            self._cmd_pub.wait_for_all_acked(Duration(seconds=timeout))
-        except Exception:  # noqa: BLE001 - best effort during shutdown
-            pass
+        end = time.monotonic() + max(timeout, 0.0)
+        while True:
+            left = end - time.monotonic()
+            try:
+                if left <= 0.0 or self._cmd_pub.wait_for_all_acked(
+                        Duration(seconds=min(STOP_REPEAT, left))):
+                    return
+            except Exception:  # noqa: BLE001 - best effort during shutdown
+                return
+            if end - time.monotonic() > 0.0:
+                with self._lock:
+                    self._publish(0.0, 0.0, final=True)
 
 
-def _finish_threads(executor: MultiThreadedExecutor, timeout: float) -> bool:
-    """Stop the executor's worker threads; False if one is still busy after ``timeout`` s."""
+def _cancel_callbacks(executor: MultiThreadedExecutor) -> None:
+    """Drop the callbacks queued on the executor's worker threads (without waiting for the one
+    that may be running: once the node is closed, no callback can publish a command)."""
     pool = getattr(executor, "_executor", None)         # the executor's ThreadPoolExecutor
-    if pool is None:
-        return True
-    pool.shutdown(wait=False, cancel_futures=True)
-    end = time.monotonic() + timeout
-    for t in list(getattr(pool, "_threads", ())):
-        t.join(max(0.0, end - time.monotonic()))
-    return not any(t.is_alive() for t in getattr(pool, "_threads", ()))
+    if pool is not None:
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
-def main(args: list[str] | None = None) -> int:
-    """``ros2 run comet_opt_ros comet_planner [--ros-args ...]``; clean shutdown sends zero.
+def run(args: list[str] | None = None) -> int:
+    """Run the node until SIGINT/SIGTERM (see :func:`main`); returns the exit status.
 
     SIGINT and SIGTERM end the spin loop at once (the callbacks run on worker threads; the main
     thread only waits, so it always sees the signal); the node then publishes a zero command
-    and waits up to 0.5 s for it to be acknowledged before the context shuts down (rclpy's own
-    handlers would shut the context first). A callback still running 1 s later cannot delay
-    the exit: the process then ends without waiting for it.
+    and confirms it (:meth:`CometPlannerNode.stop_robot`, at most :data:`STOP_CONFIRM` s)
+    before the context shuts down (rclpy's own handlers would shut the context first).
+    Queued callbacks are dropped and a running one is not waited for: none of them can publish
+    a command any more (the node is closed).
     """
     rclpy.init(args=sys.argv if args is None else args,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -581,16 +599,31 @@ def main(args: list[str] | None = None) -> int:
     finally:
         node.stop_robot("shutdown")
         executor.shutdown(timeout_sec=0.0)
-        finished = _finish_threads(executor, 1.0)
+        _cancel_callbacks(executor)
         node.destroy_node()
         rclpy.try_shutdown()
-    if not finished:
-        print(f"{NODE_NAME}: a callback was still running at shutdown; exiting without it",
-              file=sys.stderr)
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(0)
     return 0
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run comet_opt_ros comet_planner [--ros-args ...]``; clean shutdown sends zero.
+
+    Ends the process with :func:`os._exit` once :func:`run` has stopped the robot and shut the
+    context down (standard streams flushed, rclpy's logging finished by the shutdown): the
+    interpreter's own finalisation (~1,100 modules: numpy, scipy, casadi, shapely, rclpy) took
+    0.4-0.8 s after SIGINT at load 6-7 on 2 cores, and it waits for every executor thread,
+    a planning callback included. Call :func:`run` to stay in the process.
+    """
+    try:
+        code = run(args)
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    except BaseException:  # noqa: BLE001 - reported, then the same fast exit
+        traceback.print_exc()
+        code = 1
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 if __name__ == "__main__":
