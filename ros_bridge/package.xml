@@ -6,7 +6,8 @@
   <description>
     ROS 2 (Jazzy) bridge for comet-opt: the comet_planner node drives a TurtleBot with
     cohesion-aware CoMet deviations, with a watchdog, speed and acceleration limits and a
-    latching emergency stop. Also a fake TurtleBot and a fake crowd for tests and demos.
+    latching emergency stop. Also a fake TurtleBot and a fake crowd for tests and demos, and
+    comet_replay, which replays a recorded crowd (MCAP) into the node on loopback.
   </description>
   <maintainer email="comet-opt@example.org">comet-opt developers</maintainer>
   <license>MIT</license>
@@ -20,6 +21,7 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
@@ -27,7 +29,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- comet-opt itself is a pip package: pip install 'comet-opt[ros]' in the environment
-       that colcon builds with (docs/ros.md). -->
+       that colcon builds with (docs/ros.md); comet_replay also needs 'comet-opt[mcap]'. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -36,7 +36,8 @@ setup(
     zip_safe=True,
     maintainer="comet-opt developers",
     maintainer_email="comet-opt@example.org",
-    description="ROS 2 Jazzy bridge for comet-opt: comet_planner node, fake TurtleBot and crowd",
+    description="ROS 2 Jazzy bridge for comet-opt: comet_planner node, fake TurtleBot and crowd, "
+                "crowd replay into the node",
     license="MIT",
     extras_require={"test": ["pytest"]},
     entry_points={
@@ -44,6 +45,7 @@ setup(
             f"comet_planner = {PACKAGE}.planner_node:main",
             f"fake_turtlebot = {PACKAGE}.fake_turtlebot:main",
             f"fake_crowd = {PACKAGE}.fake_crowd:main",
+            f"comet_replay = {PACKAGE}.replay:main",
         ],
     },
 )

@@ -55,6 +55,11 @@ DEFINITIONS: Mapping[str, str] = MappingProxyType({
         "UVCoordinate[] uv_coordinates", "string text", "string mesh_resource",
         "MeshFile mesh_file", "bool mesh_use_embedded_materials"]),
     "visualization_msgs/MarkerArray": "Marker[] markers",
+    "diagnostic_msgs/KeyValue": "string key\nstring value",
+    "diagnostic_msgs/DiagnosticStatus": "byte OK=0\nbyte WARN=1\nbyte ERROR=2\nbyte STALE=3\n"
+                                        "byte level\nstring name\nstring message\n"
+                                        "string hardware_id\nKeyValue[] values",
+    "diagnostic_msgs/DiagnosticArray": "std_msgs/Header header\nDiagnosticStatus[] status",
 })
 
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",

@@ -127,6 +127,9 @@ def test_launch_file_compiles_and_describes_the_node(monkeypatch, tmp_path):
     scripts = [c.value for c in ast.walk(setup) if isinstance(c, ast.Constant)
                and isinstance(c.value, str) and "planner_node:main" in c.value]
     assert scripts, "setup.py must register the comet_planner console script"
+    entries = [ast.unparse(c) for c in ast.walk(setup) if isinstance(c, ast.JoinedStr)]
+    assert any("comet_replay = {PACKAGE}.replay:main" in e for e in entries), \
+        "setup.py must register the comet_replay console script"
     keywords = {k.arg for c in ast.walk(setup) if isinstance(c, ast.Call) for k in c.keywords}
     assert "tests_require" not in keywords          # unknown to setuptools: a warning
 
