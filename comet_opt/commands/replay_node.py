@@ -46,7 +46,8 @@ ROS_DOMAIN_ID is set; a robot driver running on this same computer in that domai
 receive the node's commands, so give the replay a domain of its own there.
 
 Exit status: 0 when the replay ran and every command was within the limits, 1 when a command
-exceeded them or the node failed, 2 for bad input (one line naming the option)."""
+exceeded them or the node failed, 2 for bad input (one line naming the option), 130 when
+interrupted (Ctrl-C: the outputs so far are written)."""
 
 
 def _positive(text: str) -> float:

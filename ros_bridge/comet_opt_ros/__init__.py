@@ -17,6 +17,9 @@ planner_node
 fake_turtlebot, fake_crowd
     A unicycle TurtleBot that publishes odometry (and optionally ``/clock``) and a crowd that
     publishes ``PoseArray``, for tests and demos.
+replay
+    A recorded (MCAP) or ETH/UCY crowd replayed into the node on loopback, its commands
+    recorded and checked (console script ``comet_replay``; ``comet-opt replay-node``).
 """
 
 __all__ = ["__version__"]

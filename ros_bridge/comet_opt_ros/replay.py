@@ -643,8 +643,7 @@ class _Replay:
         self.status_sub = n.create_subscription(DiagnosticArray, s.topics["status_topic"],
                                                 self._on_status, 50, raw=True)
         n.create_subscription(Log, "/rosout", self._on_log, 100)
-        self.PoseArray, self.Odometry, self.PoseStamped = PoseArray, Odometry, PoseStamped
-        self.DiagnosticArray = DiagnosticArray
+        self.PoseStamped, self.DiagnosticArray = PoseStamped, DiagnosticArray
         self.topic = {"odom": self.odom_pub.topic_name, "people": self.people_pub.topic_name,
                       "goal": self.goal_pub.topic_name, "cmd": self.cmd_sub.topic_name,
                       "markers": self.marker_sub.topic_name,
@@ -717,16 +716,15 @@ class _Replay:
         stamp = self.clock(t - lag)
         msg = state_to_odometry(stamp, x, y, heading, v, omega, self.s.frame_id, "base_link")
         self._publish(self.odom_pub, self.topic["odom"], msg, t)
-        q = {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * heading), "w": math.cos(0.5 * heading)}
-        sec, nsec = divmod(int(round(stamp * 1e9)), 1_000_000_000)
         if not self.recording:
             return
+        q = {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * heading), "w": math.cos(0.5 * heading)}
+        sec, nsec = divmod(int(round(stamp * 1e9)), 1_000_000_000)
         self.recorder.write("/tf", self.clock(t), self._encode_tf({"transforms": [{
             "header": {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": self.s.frame_id},
             "child_frame_id": "base_link",
             "transform": {"translation": {"x": x, "y": y, "z": 0.0}, "rotation": q}}]}))
-        if self.recording:
-            self.robot_path.append((t, x, y))
+        self.robot_path.append((t, x, y))
 
     def _publish_people(self, fr: PeopleFrame) -> None:
         from .conversions import pose_array_from_positions
@@ -738,13 +736,13 @@ class _Replay:
         self._publish(self.people_pub, self.topic["people"], msg, fr.t)
 
     def _publish_goal(self) -> None:
+        from rclpy.serialization import serialize_message
+
         msg = self.PoseStamped()
         msg.header.stamp = _ros_time(self.clock(self.t))
         msg.header.frame_id = self.s.frame_id
         msg.pose.position.x, msg.pose.position.y = self.crowd.goal
         msg.pose.orientation.w = 1.0
-        from rclpy.serialization import serialize_message
-
         self._goal_data = serialize_message(msg)
         self.goal_pub.publish(self._goal_data)
 
@@ -1036,14 +1034,14 @@ def _run(args, prog: str) -> int:
         check_source(args)
     except UsageError as exc:
         raise ReplayError(str(exc)) from None
+    import importlib.util
+
+    for module, extra in (("rclpy", "ros"), ("mcap_ros2", "mcap"), ("yaml", "yaml")):
+        if importlib.util.find_spec(module) is None:
+            raise ReplayError(f"needs {module}: pip install 'comet-opt[{extra}]'")
     params_file = Path(args.params) if args.params else config_file(args.robot or "turtlebot4")
     settings, overrides, notes = node_parameters(params_file, args.param)
     if args.recording is not None:
-        try:
-            import mcap  # noqa: F401
-        except ImportError:
-            raise ReplayError("RECORDING: needs the MCAP reader: pip install "
-                              "'comet-opt[mcap]'") from None
         crowd = crowd_from_recording(args.recording, args.people_topic, args.odom_topic,
                                      args.goal, args.start, args.odom == "recorded",
                                      settings.frame_id)
