@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from comet_opt.core.files import atomic_write
 from comet_opt.method.scene import ScenePlan
 
 __all__ = ["LEVEL_COLOURS", "plot_scene", "draw_scene"]
@@ -71,10 +71,7 @@ def plot_scene(scene: ScenePlan, path: str | os.PathLike) -> Path:
     fig, ax = plt.subplots(figsize=(8, 6))
     try:
         draw_scene(ax, scene)
-        fd, tmp = tempfile.mkstemp(suffix=path.suffix or ".png", dir=path.parent or ".")
-        os.close(fd)
-        fig.savefig(tmp, dpi=120, bbox_inches="tight")
-        os.replace(tmp, path)
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, bbox_inches="tight"))
     finally:
         plt.close(fig)
     return path

@@ -17,6 +17,7 @@ import importlib.util
 from collections.abc import Callable
 from typing import NamedTuple
 
+from comet_opt.core.errors import UsageError
 from comet_opt.core.problem import (
     CometOptError,
     DeviationProblem,
@@ -33,7 +34,7 @@ __all__ = [
     "SolverNotFound", "Zone", "wrap_angle", "SolverInfo", "available_solvers", "solver_info",
     "registered_solvers",
     "solver_function", "solve_deviation", "register_solver", "unregister_solver",
-    "SOLVER_EXTRAS", "KINDS",
+    "SOLVER_EXTRAS", "KINDS", "SolverWorker", "solve_isolated",
 ]
 
 KINDS = ("exact", "program", "batched")
@@ -48,20 +49,23 @@ class SolverInfo(NamedTuple):
     kind: str = "program"             # one of KINDS
     requires: tuple[str, ...] = ()    # importable modules the backend needs
     description: str = ""
+    native: bool = True               # runs native code: commands run it in a worker process
+    time_limit: bool = False          # accepts a ``time_limit`` setting (s, the whole solve)
 
 
 _QP = "half-space QP variant (target in the disk; qpsolvers backend {})"
 _REGISTRY: dict[str, SolverInfo] = {
     "exact": SolverInfo("comet_opt.solvers.exact", "solve", None, "exact", (),
-                        "closed form (SPEC §6)"),
+                        "closed form (SPEC §6)", native=False),
     "batched": SolverInfo("comet_opt.solvers.batched", "solve", None, "batched", (),
-                          "closed form, numpy-vectorised over problems"),
+                          "closed form, numpy-vectorised over problems", native=False),
     "torch-batched": SolverInfo("comet_opt.solvers.batched_torch", "solve", "torch", "batched",
                                 ("torch",), "closed form, torch-vectorised (GPU if present)"),
     "miqcp": SolverInfo("comet_opt.solvers.miqcp_scip", "solve", "global", "program",
-                        ("pyscipopt",), "global MIQCP (SCIP)"),
+                        ("pyscipopt",), "global MIQCP (SCIP)", time_limit=True),
     **{f"nlp-{b}": SolverInfo("comet_opt.solvers.nlp_casadi", f"solve_{b}", None, "program",
-                              ("casadi",), f"dual separating-hyperplane NLP (casadi {b})")
+                              ("casadi",), f"dual separating-hyperplane NLP (casadi {b})",
+                              time_limit=True)
        for b in ("ipopt", "fatrop", "sqp")},
     **{f"qp-{b}": SolverInfo("comet_opt.solvers.halfspace_qp", f"solve_{b}",
                              None if b == "osqp" else "qp", "program", ("qpsolvers", mod),
@@ -78,11 +82,21 @@ _loaded: dict[str, Callable[..., DeviationResult]] = {}
 
 def register_solver(name: str, module: str, function: str = "solve", extra: str | None = None,
                     kind: str = "program", requires: tuple[str, ...] = (),
-                    description: str = "") -> None:
-    """Register a deviation solver ``module.function`` under ``name``."""
+                    description: str = "", native: bool = True,
+                    time_limit: bool = False) -> None:
+    """Register a deviation solver ``module.function`` under ``name``.
+
+    ``native`` (default True: unknown code is treated as unsafe) makes the commands run it in
+    a worker process (:mod:`comet_opt.solvers.isolation`); ``time_limit`` says that it takes
+    a ``time_limit`` setting (s) bounding the whole solve.
+    """
+    for field_name, value in (("name", name), ("module", module), ("function", function)):
+        if not isinstance(value, str) or not value:
+            raise UsageError(f"{field_name}: expected a non-empty string, got {value!r}")
     if kind not in KINDS:
-        raise ValueError(f"kind: must be one of {KINDS}, got {kind!r}")
-    _REGISTRY[name] = SolverInfo(module, function, extra, kind, tuple(requires), description)
+        raise UsageError(f"kind: must be one of {KINDS}, got {kind!r}")
+    _REGISTRY[name] = SolverInfo(module, function, extra, kind, tuple(requires), description,
+                                 bool(native), bool(time_limit))
     _loaded.pop(name, None)
 
 
@@ -94,6 +108,9 @@ def unregister_solver(name: str) -> None:
 
 def solver_info(name: str) -> SolverInfo:
     """The registry entry of ``name`` (raises :class:`SolverNotFound`)."""
+    if not isinstance(name, str):
+        raise SolverNotFound(f"solver: expected a name, got {type(name).__name__}; available: "
+                             f"{', '.join(available_solvers())}")
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -125,9 +142,9 @@ SOLVER_EXTRAS: dict[str, str | None] = {n: i.extra for n, i in _REGISTRY.items()
 
 def solver_function(name: str) -> Callable[..., DeviationResult]:
     """The callable behind ``name`` (imports its module on first use)."""
+    info = solver_info(name)
     if name in _loaded:
         return _loaded[name]
-    info = solver_info(name)
     try:
         fn = getattr(importlib.import_module(info.module), info.function)
     except ImportError as exc:
@@ -140,5 +157,34 @@ def solver_function(name: str) -> Callable[..., DeviationResult]:
 
 def solve_deviation(problem: DeviationProblem, solver: str = "exact",
                     **settings) -> DeviationResult:
-    """Solve ``problem`` with the named solver."""
-    return solver_function(solver)(problem, **settings)
+    """Solve ``problem`` with the named solver, in this process.
+
+    :func:`comet_opt.solvers.isolation.solve_isolated` runs native solvers behind a crash
+    boundary with a time limit instead (what the commands do).
+    """
+    if not isinstance(problem, DeviationProblem):
+        raise ProblemError(f"problem: expected a DeviationProblem, got {type(problem).__name__}")
+    fn = solver_function(solver)
+    if settings:
+        _check_settings(solver, fn, settings)
+    return fn(problem, **settings)
+
+
+def _check_settings(name: str, fn: Callable[..., DeviationResult], settings: dict) -> None:
+    """Unknown settings of a solver without ``**settings`` are a :class:`ProblemError`."""
+    import inspect
+
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return                                   # the solver checks its own settings
+    known = [k for k, p in params.items() if p.kind is not inspect.Parameter.POSITIONAL_ONLY][1:]
+    for key in settings:
+        if key not in known:
+            raise ProblemError(f"{key}: not a setting of solver {name!r} (settings: "
+                               f"{', '.join(known) or 'none'})")
+
+
+from .isolation import SolverWorker, solve_isolated  # noqa: E402 - needs the registry above

@@ -26,7 +26,8 @@ from functools import cached_property
 import numpy as np
 import shapely
 
-from comet_opt.core.problem import DeviationProblem, DeviationResult, wrap_angle
+from comet_opt.core.params import real_number
+from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError, wrap_angle
 
 __all__ = ["solve", "Certificate", "Verification", "verify", "blocked_mask", "inside_mask",
            "cut_angles", "PackedZones"]
@@ -377,6 +378,10 @@ def verify(problem: DeviationProblem, result: DeviationResult, tol: float = 1e-6
     whether a stage is really empty, so ``tol`` must stay well below the thinnest zone's width
     (with ``tol`` near that width a correct fallback or infeasible answer can be refuted).
     """
+    if not isinstance(problem, DeviationProblem) or not isinstance(result, DeviationResult):
+        raise ProblemError("problem, result: expected a DeviationProblem and a DeviationResult")
+    if not 0 < real_number(tol, "tol", ProblemError) < math.inf:      # tol <= 0 is refused
+        raise ProblemError(f"tol: must be a finite number > 0 (m), got {tol!r}")
     checks: dict[str, bool] = {}
     msgs: list[str] = []
 

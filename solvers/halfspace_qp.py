@@ -61,7 +61,7 @@ import qpsolvers
 
 from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError
 
-from .programs import Stage, StageOutcome, run_stages, zone_violation
+from .programs import Stage, StageOutcome, run_stages, settings_of, zone_violation
 
 __all__ = ["QP_BACKENDS", "BACKEND_OPTIONS", "HalfspaceQpSettings", "ZoneOption", "StageQp",
            "QpAnswer", "QpsolversBackend", "solve", "stage_qp", "solve_stage", "polygon_feasible",
@@ -481,7 +481,7 @@ def solve(problem: DeviationProblem, **settings) -> DeviationResult:
 
     Keyword arguments are :class:`HalfspaceQpSettings` fields.
     """
-    s = HalfspaceQpSettings(**settings)
+    s = settings_of(HalfspaceQpSettings, settings, "qp")
     factory = _backend_factory(s)
     return run_stages(problem, f"qp-{s.backend}",
                       lambda st: solve_stage(problem, st, s, factory), on_circle=False,

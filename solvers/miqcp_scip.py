@@ -35,6 +35,7 @@ solver, the angle may be the mirror image when two optima tie.
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass
 
@@ -43,7 +44,7 @@ import pyscipopt
 
 from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError
 
-from .programs import Stage, StageOutcome, run_stages
+from .programs import Stage, StageOutcome, run_stages, settings_of
 
 __all__ = ["MiqcpSettings", "solve", "stage_model"]
 
@@ -55,7 +56,9 @@ class MiqcpSettings:
     Attributes
     ----------
     time_limit : float
-        Seconds per stage (``limits/time``).
+        Seconds for the whole solve (every stage, model building included): each stage's
+        ``limits/time`` is what is left; a stage that runs out ends the solve with status
+        ``time_limit`` (mode ``infeasible`` unless SCIP had found an admissible point).
     feastol : float
         SCIP's feasibility tolerance (``numerics/feastol``); the default ``1e-9`` keeps the
         returned point within nanometres of the zone boundaries.
@@ -71,6 +74,11 @@ class MiqcpSettings:
     threads: int = 1
 
     def __post_init__(self) -> None:
+        for name in ("time_limit", "feastol", "gap"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ProblemError(f"{name}: expected a number, got {value!r}")
+            object.__setattr__(self, name, float(value))
         if not (self.time_limit > 0 and math.isfinite(self.time_limit)):
             raise ProblemError("time_limit: must be a finite number > 0")
         if not (0 < self.feastol < 1e-3):
@@ -113,13 +121,17 @@ def _add_zone(model, u, problem: DeviationProblem, k: int, name: str) -> bool:
     return True
 
 
-def stage_model(problem: DeviationProblem, stage: Stage, settings: MiqcpSettings):
-    """The SCIP model of one stage; returns ``(model, (u_x, u_y))``."""
+def stage_model(problem: DeviationProblem, stage: Stage, settings: MiqcpSettings,
+                time_limit: float | None = None):
+    """The SCIP model of one stage; returns ``(model, (u_x, u_y))``.
+
+    ``time_limit`` (s; default ``settings.time_limit``) is SCIP's ``limits/time``.
+    """
     r = problem.radius
     c = problem.position
     model = pyscipopt.Model("deviation")
     model.hideOutput()
-    model.setParam("limits/time", settings.time_limit)
+    model.setParam("limits/time", settings.time_limit if time_limit is None else time_limit)
     model.setParam("numerics/feastol", settings.feastol)
     model.setParam("limits/gap", settings.gap)
     u = (model.addVar("u_x", lb=-r, ub=r), model.addVar("u_y", lb=-r, ub=r))
@@ -144,10 +156,16 @@ _STATUS = {"optimal": "optimal", "infeasible": "infeasible", "timelimit": "time_
            "userinterrupt": "error", "inforunbd": "infeasible", "unbounded": "error"}
 
 
-def _solve_stage(problem: DeviationProblem, stage: Stage, settings: MiqcpSettings) -> StageOutcome:
+def _solve_stage(problem: DeviationProblem, stage: Stage, settings: MiqcpSettings,
+                 deadline: float) -> StageOutcome:
     t0 = time.perf_counter()
+    left = deadline - t0
+    if left <= 0.0:
+        return StageOutcome("time_limit", None, 0, 0.0,
+                            {"message": f"time limit of {settings.time_limit:g} s reached "
+                                        "before this stage"})
     try:
-        model, u = stage_model(problem, stage, settings)
+        model, u = stage_model(problem, stage, settings, left)
         model.optimize()
         raw = model.getStatus()
         status = _STATUS.get(raw, "error")
@@ -172,8 +190,9 @@ def solve(problem: DeviationProblem, **settings) -> DeviationResult:
 
     Keyword arguments are :class:`MiqcpSettings` fields.
     """
-    s = MiqcpSettings(**settings)
-    return run_stages(problem, "miqcp", lambda st: _solve_stage(problem, st, s),
-                      extras={"formulation": "miqcp"})
+    s = settings_of(MiqcpSettings, settings, "miqcp")
+    deadline = time.perf_counter() + s.time_limit
+    return run_stages(problem, "miqcp", lambda st: _solve_stage(problem, st, s, deadline),
+                      extras={"formulation": "miqcp", "time_limit": s.time_limit})
 
 

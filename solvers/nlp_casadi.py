@@ -39,6 +39,7 @@ is ``local_infeasible``.
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass
 
@@ -47,11 +48,23 @@ import numpy as np
 
 from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError, wrap_angle
 
-from .programs import Stage, StageOutcome, angular_bound, run_stages, stage_violation
+from .programs import (
+    Stage,
+    StageOutcome,
+    angular_bound,
+    run_stages,
+    settings_of,
+    stage_violation,
+)
 
 __all__ = ["NlpSettings", "solve", "solve_ipopt", "solve_fatrop", "solve_sqp", "stage_nlp"]
 
 METHODS = ("ipopt", "fatrop", "sqp")
+
+
+def _integer(value) -> bool:
+    """An integer setting (Python or numpy, not bool)."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -75,6 +88,13 @@ class NlpSettings:
         Iteration limit of each local solve.
     warm_start : float or None
         A deviation to start from first (for example the previous control step's).
+    time_limit : float
+        Seconds for the whole solve. Checked before each stage and each local solve; ipopt
+        also gets it as ``max_wall_time`` and ipopt and sqpmethod an iteration callback that
+        stops them at the deadline. fatrop has no way to stop a running solve: the commands
+        run these solvers in a worker process that is killed past the limit
+        (:mod:`comet_opt.solvers.isolation`). A stage that runs out ends the solve with status
+        ``time_limit`` (with the best admissible point found so far, if any).
     """
 
     method: str = "ipopt"
@@ -84,21 +104,32 @@ class NlpSettings:
     tol: float = 1e-6
     max_iter: int = 200
     warm_start: float | None = None
+    time_limit: float = 10.0
 
     def __post_init__(self) -> None:
+        for name in ("margin", "tol", "time_limit"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ProblemError(f"{name}: expected a number, got {value!r}")
+        if not (self.time_limit > 0 and math.isfinite(self.time_limit)):
+            raise ProblemError("time_limit: must be a finite number > 0")
         if self.method not in METHODS:
             raise ProblemError(f"method: must be one of {', '.join(METHODS)}")
         if not (self.margin >= 0 and math.isfinite(self.margin)):
             raise ProblemError("margin: must be a finite number >= 0")
-        if not (isinstance(self.grid, int) and self.grid >= 8):
-            raise ProblemError("grid: must be an integer >= 8")
-        if not (isinstance(self.depth, int) and 0 <= self.depth <= 30):
+        if not (_integer(self.grid) and 8 <= self.grid <= 100_000):
+            raise ProblemError("grid: must be an integer in [8, 100000]")
+        if not (_integer(self.depth) and 0 <= self.depth <= 30):
             raise ProblemError("depth: must be an integer in [0, 30]")
         if not (self.tol > 0):
             raise ProblemError("tol: must be > 0")
-        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
-            raise ProblemError("max_iter: must be an integer >= 1")
-        if self.warm_start is not None and not math.isfinite(self.warm_start):
+        if not (_integer(self.max_iter) and 1 <= self.max_iter <= 1_000_000):
+            raise ProblemError("max_iter: must be an integer in [1, 1000000]")
+        for name in ("grid", "depth", "max_iter"):
+            object.__setattr__(self, name, int(getattr(self, name)))
+        w = self.warm_start
+        if w is not None and (isinstance(w, bool) or not isinstance(w, numbers.Real)
+                              or not math.isfinite(w)):
             raise ProblemError("warm_start: must be a finite angle or None")
 
 
@@ -113,27 +144,83 @@ def _blocking_zones(problem: DeviationProblem, stage: Stage) -> list[int]:
     return out
 
 
-def _nlpsol(method: str, nlp: dict, max_iter: int):
+class _Deadline(ca.Callback):
+    """casadi iteration callback that asks the solver to stop once ``deadline`` has passed."""
+
+    def __init__(self, nx: int, ng: int, deadline: float) -> None:
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.deadline = nx, ng, deadline
+        self.construct("deadline", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        return [1 if time.perf_counter() > self.deadline else 0]
+
+
+class _Solver:
+    """An ``nlpsol`` Function with the callback it needs kept alive (casadi does not)."""
+
+    def __init__(self, fn, callback) -> None:
+        self.fn, self.callback = fn, callback
+
+    def __call__(self, **kwargs):
+        return self.fn(**kwargs)
+
+    def stats(self) -> dict:
+        return self.fn.stats()
+
+
+def _nlpsol(method: str, nlp: dict, max_iter: int, deadline: float | None = None):
+    nx, ng = nlp["x"].numel(), nlp["g"].numel()
+    cb = None if deadline is None or method == "fatrop" else _Deadline(nx, ng, deadline)
+    extra = {} if cb is None else {"iteration_callback": cb}
     if method == "ipopt":
         opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                 "ipopt.max_iter": max_iter, "ipopt.tol": 1e-10,
-                "ipopt.constr_viol_tol": 1e-10}
-        return ca.nlpsol("deviation", "ipopt", nlp, opts)
+                "ipopt.constr_viol_tol": 1e-10, **extra}
+        if deadline is not None:
+            opts["ipopt.max_wall_time"] = max(1e-3, deadline - time.perf_counter())
+        return _Solver(ca.nlpsol("deviation", "ipopt", nlp, opts), cb)
     if method == "fatrop":
         opts = {"print_time": False, "structure_detection": "none",
                 "fatrop.print_level": 0, "fatrop.max_iter": max_iter, "fatrop.tol": 1e-10}
-        return ca.nlpsol("deviation", "fatrop", nlp, opts)
+        return _Solver(ca.nlpsol("deviation", "fatrop", nlp, opts), None)
     opts = {"print_time": False, "print_header": False, "print_iteration": False,
             "print_status": False, "qpsol": "qrqp", "max_iter": max_iter,
             "convexify_strategy": "eigen-clip", "tol_pr": 1e-10, "tol_du": 1e-10,
             "error_on_fail": False,
             "qpsol_options": {"print_iter": False, "print_header": False,
-                              "error_on_fail": False}}
-    return ca.nlpsol("deviation", "sqpmethod", nlp, opts)
+                              "error_on_fail": False}, **extra}
+    return _Solver(ca.nlpsol("deviation", "sqpmethod", nlp, opts), cb)
 
 
-def stage_nlp(problem: DeviationProblem, stage: Stage, settings: NlpSettings):
-    """Build one stage's NLP; returns ``(solver, lbg, ubg, zones, sizes)``."""
+def stage_nlp(problem: DeviationProblem, stage: Stage, settings: NlpSettings,
+              deadline: float | None = None):
+    """Build one stage's NLP; returns ``(solver, lbg, ubg, zones, sizes)``.
+
+    ``deadline`` (a ``time.perf_counter()`` value) stops ipopt and sqpmethod when it passes.
+    """
     c = problem.position
     r = problem.radius
     h = problem.heading
@@ -175,7 +262,7 @@ def stage_nlp(problem: DeviationProblem, stage: Stage, settings: NlpSettings):
     f = ca.sumsqr(p - ca.DM(problem.goal))
     x = ca.vertcat(phi, lam)
     nlp = {"x": x, "f": f, "g": ca.vertcat(*g_expr) if g_expr else ca.SX(0, 1)}
-    return _nlpsol(settings.method, nlp, settings.max_iter), lbg, ubg, zones, sizes
+    return _nlpsol(settings.method, nlp, settings.max_iter, deadline), lbg, ubg, zones, sizes
 
 
 def _starts(problem: DeviationProblem, stage: Stage, settings: NlpSettings):
@@ -206,10 +293,14 @@ def _lambda0(problem: DeviationProblem, zones, sizes, phi0: float, margin: float
     return np.concatenate(lam) if lam else np.zeros(0)
 
 
-def _solve_stage(problem: DeviationProblem, stage: Stage, s: NlpSettings) -> StageOutcome:
+def _solve_stage(problem: DeviationProblem, stage: Stage, s: NlpSettings,
+                 deadline: float) -> StageOutcome:
     t0 = time.perf_counter()
+    out_of_time = {"message": f"time limit of {s.time_limit:g} s reached", "method": s.method}
+    if t0 >= deadline:
+        return StageOutcome("time_limit", None, 0, 0.0, out_of_time)
     try:
-        solver, lbg, ubg, zones, sizes = stage_nlp(problem, stage, s)
+        solver, lbg, ubg, zones, sizes = stage_nlp(problem, stage, s, deadline)
     except Exception as exc:  # noqa: BLE001 - backend errors become a status
         return StageOutcome("error", None, None, time.perf_counter() - t0,
                             {"message": f"casadi: {exc}"})
@@ -221,7 +312,11 @@ def _solve_stage(problem: DeviationProblem, stage: Stage, s: NlpSettings) -> Sta
     if proven:
         return StageOutcome("infeasible", None, 0, time.perf_counter() - t0,
                             {"starts": 0, "proof": "angular bound", "method": s.method})
+    timed_out = False
     for phi0, lo, hi in starts:
+        if time.perf_counter() >= deadline:
+            timed_out = True
+            break
         x0 = np.concatenate([[phi0], _lambda0(problem, zones, sizes, phi0, s.margin)])
         lbx = np.concatenate([[lo], np.zeros(nl)])
         ubx = np.concatenate([[hi], np.full(nl, math.inf)])
@@ -248,9 +343,14 @@ def _solve_stage(problem: DeviationProblem, stage: Stage, s: NlpSettings) -> Sta
     if "exception" in returns:
         extras["message"] = last_msg
     dt = time.perf_counter() - t0
+    timed_out = timed_out or time.perf_counter() >= deadline
+    if timed_out:
+        extras.update(out_of_time)
     if best is None:
-        return StageOutcome("local_infeasible", None, iters, dt, extras)
-    return StageOutcome("feasible", problem.point(best[0]), iters, dt, extras)
+        return StageOutcome("time_limit" if timed_out else "local_infeasible", None, iters, dt,
+                            extras)
+    return StageOutcome("time_limit" if timed_out else "feasible", problem.point(best[0]),
+                        iters, dt, extras)
 
 
 def _margin_violation(problem: DeviationProblem, zones, phi: float, d: float) -> float:
@@ -268,9 +368,12 @@ def solve(problem: DeviationProblem, **settings) -> DeviationResult:
 
     Keyword arguments are :class:`NlpSettings` fields.
     """
-    s = NlpSettings(**settings)
-    return run_stages(problem, f"nlp-{s.method}", lambda st: _solve_stage(problem, st, s),
-                      extras={"formulation": "nlp", "margin": s.margin})
+    s = settings_of(NlpSettings, settings, "nlp")
+    deadline = time.perf_counter() + s.time_limit
+    return run_stages(problem, f"nlp-{s.method}",
+                      lambda st: _solve_stage(problem, st, s, deadline),
+                      extras={"formulation": "nlp", "margin": s.margin,
+                              "time_limit": s.time_limit})
 
 
 def solve_ipopt(problem: DeviationProblem, **settings) -> DeviationResult:

@@ -36,14 +36,29 @@ from typing import Any
 
 import numpy as np
 
-from comet_opt.core.problem import DeviationProblem, DeviationResult, wrap_angle
+from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError, wrap_angle
 
 __all__ = ["Stage", "StageOutcome", "stages", "run_stages", "cross", "point_violation",
            "segment_violation", "stage_violation", "phi_blocked", "FAILURE_STATUSES",
-           "admissible_mask", "AngularBound", "angular_bound"]
+           "admissible_mask", "AngularBound", "angular_bound", "settings_of"]
 
 #: Statuses that end the stage sequence without an answer (no proof either way).
 FAILURE_STATUSES = ("time_limit", "iteration_limit", "numerical_error", "error")
+
+
+def settings_of(cls, settings: dict[str, Any], solver: str):
+    """``cls(**settings)`` for a settings dataclass, an unknown key being a
+    :class:`~comet_opt.core.errors.ProblemError` that names it (and the closest field)."""
+    from dataclasses import fields
+
+    from comet_opt.core.params import did_you_mean
+
+    known = [f.name for f in fields(cls) if f.init]
+    for key in settings:
+        if key not in known:
+            raise ProblemError(f"{key}: not a setting of {solver} (known: {', '.join(known)})"
+                               f"{did_you_mean(key, known)}")
+    return cls(**settings)
 
 
 @dataclass(frozen=True)

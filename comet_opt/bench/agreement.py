@@ -19,10 +19,8 @@ Three parts, reusable by the benchmarks:
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import math
-import os
-import tempfile
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
@@ -32,7 +30,9 @@ from typing import Any
 import numpy as np
 import shapely
 
+from comet_opt.core import files
 from comet_opt.core.contracts import parse_deviation_problem
+from comet_opt.core.errors import InputError
 from comet_opt.core.params import CometParams
 from comet_opt.core.types import Person, RobotState
 from comet_opt.solvers import DeviationProblem, DeviationResult, Zone, solve_deviation
@@ -47,17 +47,8 @@ CATEGORIES = ("sparse", "dense", "blocked", "thin", "behind", "tangent")
 
 
 def write_json(path: str | Path, data: Any) -> None:
-    """Write JSON atomically (temporary file in the same folder, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write strict JSON atomically, mode 0644 (:func:`comet_opt.core.files.write_json`)."""
+    files.write_json(path, data, indent=1)
 
 
 # -- test sets ----------------------------------------------------------------------------
@@ -106,7 +97,13 @@ class ProblemSet:
 
     @classmethod
     def load(cls, path: str | Path) -> ProblemSet:
-        return cls.from_json(json.loads(Path(path).read_text()))
+        from comet_opt.core.contracts import LIMITS, load_json
+
+        data = load_json(path, dataclasses.replace(LIMITS, max_bytes=256 * 2**20))
+        try:
+            return cls.from_json(data)
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise InputError(f"{path}: not a problem set (missing or bad {exc})") from None
 
 
 def _robot(rng: np.random.Generator):
@@ -442,29 +439,45 @@ def _summaries(rows: Sequence[Agreement], solvers: Sequence[str]) -> list[Solver
 
 
 def cross_check(problems: Iterable[ProblemCase], solvers: Sequence[str], tol: float = 1e-6,
-                settings: dict[str, dict[str, Any]] | None = None) -> CrossCheck:
+                settings: dict[str, dict[str, Any]] | None = None, *, isolate: bool = False,
+                timeout: float | None = 60.0) -> CrossCheck:
     """Solve every case with the exact solver and each of ``solvers``; grade each result.
 
     ``settings`` maps a solver name to keyword arguments for it. A solver that raises (it
-    should not: failures are statuses) is recorded as status ``error``.
+    should not: failures are statuses) is recorded as status ``error``. With ``isolate``,
+    native solvers run in one worker process (:class:`~comet_opt.solvers.SolverWorker`) that
+    a crash or a call longer than ``timeout`` seconds cannot take down with this process:
+    the case is recorded with status ``error`` or ``time_limit`` and the next one gets a new
+    worker.
     """
+    from comet_opt.solvers import SolverWorker, solve_isolated
+
     cases = problems if isinstance(problems, ProblemSet) else ProblemSet("cases",
                                                                          tuple(problems))
     settings = settings or {}
     rows: list[Agreement] = []
     exact_results: dict[str, DeviationResult] = {}
-    for case in cases:
-        ex = solve_deviation(case.problem, "exact")
-        exact_results[case.name] = ex
-        for s in solvers:
-            t0 = time.perf_counter()
-            try:
-                res = solve_deviation(case.problem, s, **settings.get(s, {}))
-            except Exception as exc:  # noqa: BLE001 - recorded, never hidden
-                res = DeviationResult("infeasible", None, None, None, None, None, s, "error",
-                                      time.perf_counter() - t0, None, None,
-                                      {"message": f"{type(exc).__name__}: {exc}"})
-            rows.append(compare(case.problem, ex, res, tol, case.name, case.category))
+    worker = SolverWorker(timeout) if isolate else None
+    try:
+        for case in cases:
+            ex = solve_deviation(case.problem, "exact")
+            exact_results[case.name] = ex
+            for s in solvers:
+                t0 = time.perf_counter()
+                try:
+                    if worker is not None:
+                        res = solve_isolated(case.problem, s, timeout=timeout, worker=worker,
+                                             **settings.get(s, {}))
+                    else:
+                        res = solve_deviation(case.problem, s, **settings.get(s, {}))
+                except Exception as exc:  # noqa: BLE001 - recorded, never hidden
+                    res = DeviationResult("infeasible", None, None, None, None, None, s,
+                                          "error", time.perf_counter() - t0, None, None,
+                                          {"message": f"{type(exc).__name__}: {exc}"})
+                rows.append(compare(case.problem, ex, res, tol, case.name, case.category))
+    finally:
+        if worker is not None:
+            worker.close()
     return CrossCheck(rows, _summaries(rows, solvers), cases, exact_results)
 
 

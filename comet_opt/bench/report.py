@@ -12,7 +12,6 @@ import json
 import math
 import os
 import platform
-import tempfile
 from collections import Counter, defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from comet_opt.bench.tolerances import PROFILES, family_of, get_profile
+from comet_opt.core.files import atomic_write
 
 from .metrics import SHIFT, performance_profile, time_stats
 
@@ -344,11 +344,6 @@ def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
     L += ["## Solver families", "",
           ", ".join(f"{s}: {family_of(s)}" for s in solvers), ""]
     text = "\n".join(L) + "\n"
-    fd, tmp = tempfile.mkstemp(dir=out, prefix="report", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    path = out / "report.md"
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-    (out / "machine.json").write_text(json.dumps(m, indent=1, default=str) + "\n")
+    path = atomic_write(out / "report.md", text)
+    atomic_write(out / "machine.json", json.dumps(m, indent=1, default=str) + "\n")
     return path

@@ -352,8 +352,21 @@ def run_chunk(chunk: Chunk, cache: ReferenceCache | None = None,
 
 
 # --------------------------------------------------------------------------- hard timeout
-def _isolated_child(chunk: Chunk, conn) -> None:
-    """Child process: measure the chunk, announcing each measurement, sending each row."""
+def _isolated_child(chunk: Chunk, conn, log_path: str | None = None) -> None:
+    """Child process: measure the chunk, announcing each measurement, sending each row.
+
+    With ``log_path`` the child's standard output and error (native libraries' banners and
+    abort messages) go to that file instead of the terminal.
+    """
+    if log_path is not None:
+        import faulthandler
+        import os
+
+        faulthandler.disable()                   # the parent reports a crash in one line
+        fd = os.open(log_path, os.O_WRONLY | os.O_APPEND)
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        os.close(fd)
     try:
         for row in iter_chunk(chunk, None, None, lambda c, r: conn.send(("start", c, r))):
             conn.send(("row", row))
@@ -363,15 +376,38 @@ def _isolated_child(chunk: Chunk, conn) -> None:
 
 
 def _killed_row(chunk: Chunk, case_json: dict[str, Any], run: str, timeout: float,
-                died: bool = False) -> dict[str, Any]:
+                died: bool = False, how: str = "") -> dict[str, Any]:
     case = DeviationCase.from_json(case_json)
     row = _row_base(chunk, case, run, settings_for(get_profile(chunk.profile), chunk.solver),
                     False)
     row.update(status="error" if died else "killed", success=False,
                time_s=math.nan if died else timeout,
-               reason="the solver crashed the process" if died
+               reason=f"the solver crashed the process{f' ({how})' if how else ''}" if died
                else f"killed after {timeout:g} s (hard timeout)")
     return row
+
+
+def _crash_description(exitcode: int | None, log_path: str) -> str:
+    """``SIGABRT: free(): invalid pointer``: the signal and the child's last line of output."""
+    import signal
+
+    how = ""
+    if exitcode is not None and exitcode < 0:
+        try:
+            how = signal.Signals(-exitcode).name
+        except ValueError:
+            how = f"signal {-exitcode}"
+    elif exitcode is not None:
+        how = f"exit status {exitcode}"
+    try:
+        with open(log_path, "rb") as fh:
+            fh.seek(0, 2)
+            fh.seek(max(0, fh.tell() - 4096))
+            lines = [ln.strip() for ln in fh.read().decode("utf-8", "replace").splitlines()]
+    except OSError:
+        lines = []
+    last = next((ln for ln in reversed(lines) if ln), "")[:200]
+    return f"{how}: {last}" if how and last else how or last
 
 
 def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
@@ -382,6 +418,8 @@ def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
     killed and recorded as a failure, and the chunk continues in a new child."""
     import dataclasses
     import multiprocessing
+    import os
+    import tempfile
 
     ctx = multiprocessing.get_context("fork")
     by_name = {c["name"]: c for c in chunk.cases}
@@ -392,11 +430,14 @@ def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
         if sub.measurements <= 0:
             return
         parent, child = ctx.Pipe(duplex=False)
-        proc = ctx.Process(target=_isolated_child, args=(sub, child), daemon=True)
+        fd, log_path = tempfile.mkstemp(prefix="comet-opt-bench-", suffix=".log")
+        os.close(fd)
+        proc = ctx.Process(target=_isolated_child, args=(sub, child, log_path), daemon=True)
         proc.start()
         child.close()
         current: tuple[str, str] | None = None
         finished = died = False
+        how = ""
         try:
             while True:
                 if not parent.poll(hard_timeout):
@@ -423,6 +464,9 @@ def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
                 proc.kill()
             proc.join()
             parent.close()
+            if died:
+                how = _crash_description(proc.exitcode, log_path)
+            os.unlink(log_path)
         if finished:
             return
         if current is None or current[1] == "warmup":
@@ -436,7 +480,7 @@ def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
             else:
                 continue
         skip.add(current)
-        row = _killed_row(chunk, by_name[current[0]], current[1], hard_timeout, died)
+        row = _killed_row(chunk, by_name[current[0]], current[1], hard_timeout, died, how)
         if progress is not None:
             progress(1)
         yield row
@@ -453,12 +497,12 @@ def _dask_chunk(chunk: Chunk) -> list[dict[str, Any]]:
 
 def _execute(chunks: list[Chunk], executor: str, scheduler: str | None, workers: int,
              on_rows: Callable[[list[dict[str, Any]]], None],
-             progress: Callable[[int], None] | None, hard_timeout: float | None = None
-             ) -> None:
+             progress: Callable[[int], None] | None, hard_timeout: float | None = None,
+             isolate: bool = False) -> None:
     if executor == "serial":
         cache = ReferenceCache()
         for ch in chunks:
-            if hard_timeout is not None and not ch.solver.startswith("mpc:"):
+            if (hard_timeout is not None or isolate) and not ch.solver.startswith("mpc:"):
                 for row in run_chunk_isolated(ch, hard_timeout, progress):
                     on_rows([row])                  # appended as they come: resumable
             else:
@@ -492,12 +536,14 @@ def run_benchmark(testsets: Sequence[TestSet], solvers: Sequence[str], profiles:
                   results: ResultsFile, runs: Sequence[str] = RUNS, repeats: int = 3,
                   executor: str = "serial", scheduler: str | None = None, workers: int = 2,
                   mpc_backends: Sequence[str] = (), show_progress: bool = True,
-                  chunk_size: int = 25, hard_timeout: float | None = None) -> int:
+                  chunk_size: int = 25, hard_timeout: float | None = None,
+                  isolate: bool = False) -> int:
     """Run what ``results`` does not hold yet; returns the number of new rows.
 
     ``hard_timeout`` (serial executor, deviation solvers): kill a measurement that takes
     longer than this many seconds and record it as a failure (see
-    :func:`run_chunk_isolated`).
+    :func:`run_chunk_isolated`). ``isolate`` runs deviation chunks in a child process even
+    without a time limit, so that a solver that crashes it is recorded as failed.
     """
     for p in profiles:
         get_profile(p)
@@ -521,7 +567,7 @@ def run_benchmark(testsets: Sequence[TestSet], solvers: Sequence[str], profiles:
 
     progress = None if bar is None else bar.update
     try:
-        _execute(chunks, executor, scheduler, workers, on_rows, progress, hard_timeout)
+        _execute(chunks, executor, scheduler, workers, on_rows, progress, hard_timeout, isolate)
     finally:
         if bar is not None:
             bar.close()

@@ -33,8 +33,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -122,16 +120,11 @@ def save_testset(testset: TestSet, path: str | Path) -> Path:
 
     Written to a temporary file and renamed, so a reader never sees half a set.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(json.dumps({"testset": testset.name, "meta": testset.meta}) + "\n")
-        for case in testset.cases:
-            fh.write(json.dumps(case.to_json()) + "\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-    return path
+    from comet_opt.core.files import atomic_write, json_text
+
+    lines = [json_text({"testset": testset.name, "meta": testset.meta})]
+    lines += [json_text(case.to_json()) for case in testset.cases]
+    return atomic_write(path, "\n".join(lines) + "\n")
 
 
 def load_testset(path: str | Path) -> TestSet:

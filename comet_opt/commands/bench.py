@@ -17,7 +17,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from . import UsageError
+from . import UsageError, finite_float, int_at_least
 
 NAME = "bench"
 HELP = "benchmark the deviation solvers and MPC backends (resumable CSV + Markdown report)"
@@ -27,11 +27,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--set", dest="sets", nargs="+", metavar="NAME|FILE",
                         help="test sets: tiny, deviation, verify, mpc or a .jsonl file "
                              "(default: deviation mpc)")
-    parser.add_argument("--n", type=int, default=None,
+    parser.add_argument("--n", type=int_at_least(1), default=None,
                         help="deviation problems per family and constraint mode (default 3, "
                              "30 problems; tiny: 2)")
-    parser.add_argument("--mpc-n", type=int, default=20, help="MPC stage problems (default 20)")
-    parser.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
+    parser.add_argument("--mpc-n", type=int_at_least(1), default=20,
+                        help="MPC stage problems (default 20)")
+    parser.add_argument("--seed", type=int_at_least(0), default=0,
+                        help="generator seed (default 0)")
     parser.add_argument("--solvers", nargs="+", default=None,
                         help="deviation solvers (default: every registered, installed one)")
     parser.add_argument("--mpc-backends", nargs="+", default=None,
@@ -39,7 +41,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--profiles", nargs="+", default=None,
                         help="default, high_accuracy, low_accuracy (default: all three)")
     parser.add_argument("--runs", nargs="+", default=["cold", "warm"], choices=["cold", "warm"])
-    parser.add_argument("--repeats", type=int, default=3,
+    parser.add_argument("--repeats", type=int_at_least(1), default=3,
                         help="timed repetitions per measurement, minimum kept (default 3)")
     parser.add_argument("--out", default="bench-results", help="output directory")
     parser.add_argument("--executor", default="local", choices=["local", "dask"],
@@ -48,14 +50,16 @@ def add_arguments(parser) -> None:
                              "worker)")
     parser.add_argument("--scheduler", default=None,
                         help="Dask scheduler address (default: a local cluster)")
-    parser.add_argument("--workers", type=int, default=2,
+    parser.add_argument("--workers", type=int_at_least(1), default=2,
                         help="workers of the local Dask cluster (default 2)")
-    parser.add_argument("--throughput", nargs="*", type=int, default=[64, 1024],
+    parser.add_argument("--throughput", nargs="*", type=int_at_least(1, 1 << 20),
+                        default=[64, 1024],
                         metavar="B", help="batch sizes for the batched-solver throughput "
                                           "(none: skip; default 64 1024)")
-    parser.add_argument("--hard-timeout", type=float, default=10.0,
-                        help="local executor: kill a deviation measurement after this many "
-                             "seconds and count it as failed (0: never; default 10)")
+    parser.add_argument("--hard-timeout", type=finite_float(0.0), default=10.0,
+                        help="local executor: deviation measurements run in a child process "
+                             "(a solver that crashes it is recorded as failed); kill one after "
+                             "this many seconds and count it as failed (0: never; default 10)")
     parser.add_argument("--report-only", action="store_true",
                         help="only regenerate the report from OUT/results.csv")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -109,18 +113,14 @@ def _load_sets(args, out: Path):
 
 
 def run(args) -> int:
-    import json
-
     from comet_opt.bench.mpc_cases import mpc_backend_names
     from comet_opt.bench.report import write_report
     from comet_opt.bench.runner import ResultsFile, deviation_solver_names, run_benchmark
     from comet_opt.bench.tolerances import PROFILES
+    from comet_opt.core.contracts import load_json
+    from comet_opt.core.files import check_output_dir, write_json
 
-    out = Path(args.out)
-    if args.repeats < 1:
-        raise UsageError("--repeats: must be >= 1")
-    if args.workers < 1:
-        raise UsageError("--workers: must be >= 1")
+    out = check_output_dir(args.out, "--out")           # before any measurement
     profiles = args.profiles or list(PROFILES)
     for p in profiles:
         if p not in PROFILES:
@@ -142,26 +142,23 @@ def run(args) -> int:
                                  f"{', '.join(mpc_available) or 'none'}")
     if args.sets is None and not mpc_available:
         args.sets = ["deviation"]
-    out.mkdir(parents=True, exist_ok=True)
     sets = _load_sets(args, out)
     results = ResultsFile(out / "results.csv")
     if not args.report_only:
-        if args.hard_timeout < 0:
-            raise UsageError("--hard-timeout: must be >= 0")
         n = run_benchmark(sets, solvers, profiles, results, args.runs, args.repeats,
                           "serial" if args.executor == "local" else args.executor,
                           args.scheduler, args.workers, backends,
                           show_progress=not args.no_progress,
-                          hard_timeout=args.hard_timeout or None)
+                          hard_timeout=args.hard_timeout or None, isolate=True)
         print(f"{n} new measurements in {results.path}", file=sys.stderr)
     tp_path = out / "throughput.json"
-    throughput = json.loads(tp_path.read_text()) if tp_path.exists() else []
+    throughput = load_json(tp_path) if tp_path.exists() else []
     if args.throughput and not throughput and not args.report_only:
         from comet_opt.bench.throughput import batched_throughput
 
         throughput = batched_throughput(args.throughput) + \
             batched_throughput(args.throughput[-1:], constraint="path")
-        tp_path.write_text(json.dumps(throughput, indent=1) + "\n")
+        write_json(tp_path, throughput)
     log = out / "commands.txt"                  # every measuring run, for the report
     if not args.report_only:
         command = "comet-opt bench " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
 
-from . import UsageError
+from . import finite_float, int_at_least
 
 NAME = "eval-groups"
 HELP = "score a group rule against labelled groups of an ETH/UCY sequence (obsmat + groups.txt)"
@@ -21,12 +20,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--groups", required=True, help="groups.txt (one group of IDs per line)")
     parser.add_argument("--rule", choices=GROUP_RULES, default=DEFAULT_RULE,
                         help=f"group rule (default {DEFAULT_RULE}; 'paper' is eqs. 5-6)")
-    parser.add_argument("--gamma", type=float, default=None, help="Gamma of eqs. 5-6 (m)")
-    parser.add_argument("--max-heading-diff", type=float, default=None,
+    parser.add_argument("--gamma", type=finite_float(0.0, strict=True), default=None,
+                        help="Gamma of eqs. 5-6 (m)")
+    parser.add_argument("--max-heading-diff", type=finite_float(0.0, high=180.0), default=None,
                         help="heading bound of the heading/persistent rules (degrees)")
-    parser.add_argument("--window", type=int, default=15,
+    parser.add_argument("--window", type=int_at_least(1), default=15,
                         help="frames per evaluation window (default 15)")
-    parser.add_argument("--dt", type=float, default=0.4,
+    parser.add_argument("--dt", type=finite_float(0.0, strict=True), default=0.4,
                         help="time between obsmat samples (s, default 0.4)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -34,13 +34,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import math
 
+    from comet_opt.core.files import json_text
     from comet_opt.core.params import CometParams
     from comet_opt.evaluation.groups import evaluate
 
     from ..datasets import read_groups, read_obsmat
 
-    if args.window < 1:
-        raise UsageError(f"--window: must be >= 1, got {args.window}")
     changes: dict = {"rule": args.rule}
     if args.gamma is not None:
         changes["gamma"] = args.gamma
@@ -52,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     result = evaluate(trajectories, truth, params, window=args.window)
     out = result.to_json()
     if args.json:
-        print(json.dumps(out))
+        print(json_text(out))
         return 0
     print(f"rule {out['rule']}: {out['frames']} frames, {out['people']} people, "
           f"{out['true_groups']} labelled groups")

@@ -14,19 +14,16 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    import json
-    from pathlib import Path
-
+    from comet_opt.core.files import check_output_dir, write_json
     from comet_opt.method.examples import example_scene, scene_to_json
     from comet_opt.method.proposition1 import check_proposition1
     from comet_opt.method.scene import plan
     from comet_opt.plot import plot_scene
 
+    out = check_output_dir(args.out, "--out")
     robot, people, params = example_scene()
     scene = plan(robot, people, params)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "scene.json").write_text(json.dumps(scene_to_json(robot, people, params), indent=1))
+    write_json(out / "scene.json", scene_to_json(robot, people, params))
     png = plot_scene(scene, out / "scene.png")
     print(f"Scene: {len(people)} people, robot at {robot.position.tolist()} heading for "
           f"{robot.goal.tolist()}, t_h = {params.t_h} s")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from . import UsageError
+from . import UsageError, int_at_least
 
 NAME = "perceive"
 HELP = "detect, track and group people in an RGB-D source; write per-frame JSON and images"
@@ -21,17 +21,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--faces", choices=("auto", "mediapipe", "none"), default="auto",
                         help="face estimator (auto: mediapipe if its model is fetched)")
     parser.add_argument("--rule", default="persistent", help="group rule (params.rule)")
-    parser.add_argument("--frames", type=int, default=60, help="frames for live/synthetic")
+    parser.add_argument("--frames", type=int_at_least(1, 10**6), default=60,
+                        help="frames for live/synthetic (>= 1)")
     parser.add_argument("--no-images", action="store_true", help="JSON only")
 
 
 def run(args: argparse.Namespace) -> int:
-    import os
-    import tempfile
-    from pathlib import Path
 
-    import cv2
-
+    from comet_opt.core.errors import ParamsError
+    from comet_opt.core.files import atomic_write, check_output_dir, write_json
     from comet_opt.core.params import CometParams
 
     from ..perception.annotate import annotate
@@ -39,7 +37,11 @@ def run(args: argparse.Namespace) -> int:
     from ..perception.sources import open_source
     from ..perception.synthetic import OracleFaces, SyntheticSource
 
-    params = CometParams(rule=args.rule)
+    out = check_output_dir(args.out, "--out")           # before opening anything
+    try:
+        params = CometParams(rule=args.rule)
+    except ParamsError as exc:
+        raise UsageError(f"--rule: {exc}") from None
     source = open_source(args.source, n_frames=args.frames)
     synthetic = isinstance(source, SyntheticSource)
     kind = args.detector
@@ -69,8 +71,6 @@ def run(args: argparse.Namespace) -> int:
             if args.faces == "mediapipe":
                 raise UsageError(f"--faces: {exc}") from None
     pipeline = PerceptionPipeline(detector, faces, params)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     n = 0
     for k, frame in enumerate(source):
         detections, frame_faces = None, None
@@ -81,12 +81,17 @@ def run(args: argparse.Namespace) -> int:
             if faces is None and args.faces != "none":
                 frame_faces = OracleFaces(truth)
         result = pipeline.step(frame, detections, frame_faces)
-        fd, tmp = tempfile.mkstemp(dir=out, suffix=".part")
-        with os.fdopen(fd, "w") as fh:
-            json.dump({"frame": k, **result.to_json()}, fh)
-        os.replace(tmp, out / f"frame_{k:06d}.json")
+        write_json(out / f"frame_{k:06d}.json", {"frame": k, **result.to_json()}, indent=None)
         if not args.no_images:
-            cv2.imwrite(str(out / f"frame_{k:06d}.png"), annotate(frame.color, result))
+            image = annotate(frame.color, result)
+            atomic_write(out / f"frame_{k:06d}.png", lambda tmp, img=image: _imwrite(tmp, img))
         n += 1
     print(json.dumps({"frames": n, "out": str(out)}))
     return 0
+
+
+def _imwrite(path: str, image) -> None:
+    import cv2
+
+    if not cv2.imwrite(path, image):
+        raise OSError(f"{path}: cannot write the image")

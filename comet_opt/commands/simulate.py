@@ -87,6 +87,16 @@ def _settings(args) -> dict:
     return s
 
 
+def check_arguments(args) -> None:
+    """Checks made before any work (issue 13): the seed and the output folder (created and
+    probed for writing, so that an unwritable ``--out`` fails now, not after the sweep)."""
+    from comet_opt.core.files import check_output_dir
+
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    check_output_dir(args.out, "--out")
+
+
 def _option_names(cls) -> set[str]:
     import dataclasses
 
@@ -115,6 +125,7 @@ def run(args) -> int:
     from comet_opt.planners import available_planners, planner_options
     from comet_opt.simulation.scenario import save_scenario
 
+    check_arguments(args)
     s = _settings(args)
     for mod in args.plugin:
         try:

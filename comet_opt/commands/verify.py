@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import json
-
-from . import UsageError
+from . import UsageError, finite_float, int_at_least
 
 NAME = "verify"
 HELP = ("cross-check the deviation programs against the exact solver on random and "
@@ -12,17 +10,22 @@ HELP = ("cross-check the deviation programs against the exact solver on random a
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--n", type=int, default=30,
+    parser.add_argument("--n", type=int_at_least(0), default=30,
                         help="deviation problems (half random, half adversarial); default 30")
-    parser.add_argument("--seed", type=int, default=0, help="random seed; default 0")
+    parser.add_argument("--seed", type=int_at_least(0), default=0,
+                        help="random seed; default 0")
     parser.add_argument("--solvers", nargs="+", metavar="NAME",
                         help="solvers to check (default: every installed one but exact)")
     parser.add_argument("--problems", metavar="FILE",
                         help="a saved problem set (JSON) instead of generated problems")
-    parser.add_argument("--scenes", type=int, default=None,
+    parser.add_argument("--scenes", type=int_at_least(0), default=None,
                         help="random scenes for Proposition 1 (default: --n)")
-    parser.add_argument("--tol", type=float, default=1e-6,
-                        help="objective and geometry tolerance (m); default 1e-6")
+    parser.add_argument("--tol", type=finite_float(0.0, strict=True), default=1e-6,
+                        help="objective and geometry tolerance (m, > 0); default 1e-6")
+    parser.add_argument("--time-limit", type=finite_float(0.0, strict=True, high=3600.0),
+                        default=10.0, metavar="S",
+                        help="seconds per solve of a native solver, which runs in a worker "
+                             "process (a crash or a hang is recorded, not fatal); default 10")
     parser.add_argument("--out", metavar="DIR",
                         help="write problems.json, results.json, the disagreeing problems "
                              "and the Proposition 1 counterexample scenes here")
@@ -40,12 +43,13 @@ def run(args) -> int:
         verify_suite,
         write_json,
     )
-    from comet_opt.solvers import available_solvers
+    from comet_opt.core.errors import InputError
+    from comet_opt.core.files import check_output_dir, json_text
+    from comet_opt.solvers import available_solvers, solver_info
+    from comet_opt.solvers.isolation import GRACE
 
-    if args.n < 0:
-        raise UsageError("--n: must be >= 0")
-    if not args.tol > 0:
-        raise UsageError("--tol: must be > 0")
+    if args.out:
+        check_output_dir(args.out, "--out")
     installed = available_solvers()
     solvers = args.solvers or [s for s in installed if s != "exact"]
     unknown = [s for s in solvers if s not in installed]
@@ -55,11 +59,14 @@ def run(args) -> int:
     if args.problems:
         try:
             problems = ProblemSet.load(args.problems)
-        except (KeyError, TypeError) as exc:
-            raise UsageError(f"--problems: not a problem set ({exc})") from None
+        except InputError as exc:
+            raise UsageError(f"--problems: {exc}") from None
     else:
         problems = verify_suite(args.n, args.seed)
-    cc = cross_check(problems, solvers, tol=args.tol)
+    settings = {s: {"time_limit": args.time_limit} for s in solvers
+                if solver_info(s).time_limit}
+    cc = cross_check(problems, solvers, tol=args.tol, settings=settings, isolate=True,
+                     timeout=args.time_limit + GRACE)
     n_scenes = args.n if args.scenes is None else args.scenes
     prop1 = check_scenes(random_scenes(n_scenes, args.seed))
     summary = {"problems": len(problems), "tol": args.tol,
@@ -80,7 +87,7 @@ def run(args) -> int:
         for ce in prop1.counterexamples:
             write_json(out / "prop1" / f"{ce['name']}.json", ce["scene"])
     if args.json:
-        print(json.dumps(summary))
+        print(json_text(summary))
     else:
         _print_table(cc, prop1, len(problems))
     return 1 if cc.refuted else 0

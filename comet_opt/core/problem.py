@@ -8,7 +8,7 @@ A :class:`DeviationProblem` holds the robot position ``c``, its velocity ``v_rob
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -96,16 +96,25 @@ class Zone:
         pts.setflags(write=False)
         object.__setattr__(self, "polygon", pts)
         hull = MultiPoint([tuple(p) for p in pts]).convex_hull
-        if isinstance(hull, Polygon) and hull.area > 0.0:
+        v = None
+        if isinstance(hull, Polygon):
             hull = shapely.geometry.polygon.orient(hull, sign=1.0)
             v = np.asarray(hull.exterior.coords, dtype=float)[:-1]
-            e = np.roll(v, -1, axis=0) - v
-            n = np.stack([e[:, 1], -e[:, 0]], axis=1)
-            n /= np.linalg.norm(n, axis=1, keepdims=True)
-            b = np.einsum("ij,ij->i", n, v)
-        else:
-            v = np.asarray(hull.coords if hull.geom_type != "Point" else [hull.coords[0]],
-                           dtype=float).reshape(-1, 2)
+            v = v[np.any(v != np.roll(v, -1, axis=0), axis=1)]     # no zero-length edges
+            if hull.area > 0.0 and len(v) >= 3:
+                e = np.roll(v, -1, axis=0) - v
+                n = np.stack([e[:, 1], -e[:, 0]], axis=1)
+                n /= np.hypot(n[:, 0], n[:, 1])[:, None]   # hypot: no underflow on tiny edges
+                b = np.einsum("ij,ij->i", n, v)
+            else:                   # collinear to the last bit: the segment of its extremes
+                d = np.linalg.norm(v[:, None] - v[None], axis=-1)
+                i, j = np.unravel_index(int(np.argmax(d)), d.shape)
+                v = v[[min(i, j), max(i, j)]] if d[i, j] > 0 else v[:1]
+                hull = None
+        if v is None or hull is None:
+            if v is None:
+                v = np.asarray(hull.coords if hull.geom_type != "Point" else [hull.coords[0]],
+                               dtype=float).reshape(-1, 2)
             n = np.zeros((0, 2))
             b = np.zeros(0)
         for arr in (v, n, b):
@@ -182,6 +191,10 @@ class DeviationProblem:
                 not math.isfinite(h) or h <= 0:
             raise ProblemError("horizon: must be a finite number > 0")
         object.__setattr__(self, "horizon", float(h))
+        if isinstance(self.zones, (str, bytes, dict, Zone)) or \
+                not isinstance(self.zones, Iterable):
+            raise ProblemError(f"zones: expected a sequence of Zone, got "
+                               f"{type(self.zones).__name__}")
         zones = tuple(self.zones)
         for k, z in enumerate(zones):
             if not isinstance(z, Zone):

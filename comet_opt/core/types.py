@@ -6,11 +6,16 @@ says otherwise. Objects are immutable; arrays are stored as read-only float arra
 
 from __future__ import annotations
 
+import numbers
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Face", "Person", "RobotState", "Group", "as_vector", "wrap_angle"]
+from .errors import InputError
+
+__all__ = ["Face", "Person", "RobotState", "Group", "as_vector", "wrap_angle", "check_people",
+           "check_robot"]
 
 
 def wrap_angle(a):
@@ -20,22 +25,30 @@ def wrap_angle(a):
     return float(w) if np.ndim(w) == 0 else w
 
 
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def as_vector(value, size: int, name: str) -> np.ndarray:
     """Return ``value`` as a finite float vector of length ``size``.
 
     Raises
     ------
-    ValueError
-        Naming ``name`` when the value has the wrong shape or is not finite.
+    InputError
+        (a ``ValueError``) naming ``name`` when the value has the wrong shape or is not
+        finite.
     """
+    if isinstance(value, (str, bytes, dict)) or value is None:
+        raise InputError(f"{name}: expected {size} numbers, got {type(value).__name__}")
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected {size} numbers, got {value!r}") from exc
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{name}: expected {size} numbers, got {_short(value)}") from None
     if arr.shape != (size,):
-        raise ValueError(f"{name}: expected {size} numbers, got {arr.size}")
+        raise InputError(f"{name}: expected {size} numbers, got {arr.size}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: values must be finite, got {arr.tolist()}")
+        raise InputError(f"{name}: values must be finite, got {arr.tolist()}")
     arr.setflags(write=False)
     return arr
 
@@ -51,8 +64,8 @@ class Face:
         object.__setattr__(self, "position", as_vector(self.position, 3, "face.position"))
         o = as_vector(self.orientation, 3, "face.orientation")
         n = float(np.linalg.norm(o))
-        if n == 0.0:
-            raise ValueError("face.orientation: must be a non-zero vector")
+        if not 0.0 < n < np.inf:
+            raise InputError("face.orientation: must be a non-zero vector of finite length")
         o = o / n
         o.setflags(write=False)
         object.__setattr__(self, "orientation", o)
@@ -70,13 +83,17 @@ class Person:
     radius: float | None = None
 
     def __post_init__(self) -> None:
+        pid = self.id
+        if isinstance(pid, (bool, np.bool_)) or not isinstance(pid, numbers.Integral):
+            raise InputError(f"person.id: expected an integer, got {_short(pid)}")
+        object.__setattr__(self, "id", int(pid))
         object.__setattr__(self, "position", as_vector(self.position, 2, "person.position"))
         object.__setattr__(self, "velocity", as_vector(self.velocity, 2, "person.velocity"))
         if self.radius is not None:
             r = self.radius
             if isinstance(r, bool) or not isinstance(r, (int, float, np.floating, np.integer)) \
                     or not (np.isfinite(r) and r > 0):
-                raise ValueError(f"person.radius: must be a finite number > 0, got {r!r}")
+                raise InputError(f"person.radius: must be a finite number > 0, got {r!r}")
             object.__setattr__(self, "radius", float(r))
 
     @property
@@ -97,9 +114,12 @@ class RobotState:
         object.__setattr__(self, "position", as_vector(self.position, 2, "robot.position"))
         object.__setattr__(self, "velocity", as_vector(self.velocity, 2, "robot.velocity"))
         object.__setattr__(self, "goal", as_vector(self.goal, 2, "robot.goal"))
-        h = float(self.heading)
+        h = self.heading
+        if isinstance(h, (bool, np.bool_)) or not isinstance(h, numbers.Real):
+            raise InputError(f"robot.heading: expected a number, got {_short(h)}")
+        h = float(h)
         if not np.isfinite(h):
-            raise ValueError("robot.heading: must be finite")
+            raise InputError("robot.heading: must be finite")
         object.__setattr__(self, "heading", h)
 
     @property
@@ -115,7 +135,7 @@ class Group:
     ids: tuple[int, ...] = field(init=False)
 
     def __post_init__(self) -> None:
-        members = tuple(sorted(self.members, key=lambda p: p.id))
+        members = tuple(sorted(check_people(self.members, "group.members"), key=lambda p: p.id))
         object.__setattr__(self, "members", members)
         object.__setattr__(self, "ids", tuple(p.id for p in members))
 
@@ -139,3 +159,21 @@ class Group:
     def mean_velocity(self) -> np.ndarray:
         """``v_avg`` of eq. 13: the mean of the members' walking vectors."""
         return self.velocities.mean(axis=0)
+
+
+def check_people(people: Iterable[Person], name: str = "people") -> list[Person]:
+    """``people`` as a list of :class:`Person` (an :class:`InputError` naming ``name`` if not)."""
+    if isinstance(people, (str, bytes, dict)) or not isinstance(people, Iterable):
+        raise InputError(f"{name}: expected a sequence of Person, got {type(people).__name__}")
+    out = list(people)
+    for k, p in enumerate(out):
+        if not isinstance(p, Person):
+            raise InputError(f"{name}[{k}]: expected a Person, got {type(p).__name__}")
+    return out
+
+
+def check_robot(robot: RobotState, name: str = "robot") -> RobotState:
+    """``robot`` itself when it is a :class:`RobotState` (else an :class:`InputError`)."""
+    if not isinstance(robot, RobotState):
+        raise InputError(f"{name}: expected a RobotState, got {type(robot).__name__}")
+    return robot

@@ -12,12 +12,13 @@ import csv
 import io
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from comet_opt.core.files import atomic_write
 
 from .trials import CSV_COLUMNS
 
@@ -57,21 +58,15 @@ def _save_figure(fig, path) -> Path:
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    try:
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=90))
+    finally:
+        plt.close(fig)
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
-    """Write ``text`` to a temporary file beside ``path`` and rename it into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-    return path
+    """Write ``text`` to a temporary file beside ``path`` and rename it into place (mode
+    0644; :func:`comet_opt.core.files.atomic_write`)."""
+    return atomic_write(path, text)
 
 
 def _fmt(v: Any) -> str:
@@ -300,13 +295,8 @@ def write_animation(trajectories: Sequence, path: str | os.PathLike, every: int 
         fig.canvas.draw()
         frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
     plt.close(fig)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    imageio.mimsave(tmp, frames, duration=1.0 / fps, loop=0)
-    os.replace(tmp, path)
-    return path
+    return atomic_write(path, lambda tmp: imageio.mimsave(tmp, frames, duration=1.0 / fps,
+                                                          loop=0))
 
 
 def write_report(rows: Sequence[Mapping[str, Any]], out: str | os.PathLike,

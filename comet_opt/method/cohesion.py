@@ -13,11 +13,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from comet_opt.core.params import CometParams
-from comet_opt.core.types import Face, Group, Person
+from comet_opt.core.errors import InputError
+from comet_opt.core.params import CometParams, check_params
+from comet_opt.core.types import Face, Group, Person, check_people
 
 __all__ = ["Cohesion", "proximity", "walking", "size", "interaction", "interacting",
-           "face_angle", "cohesion_level", "group_cohesion"]
+           "face_angle", "cohesion_level", "group_cohesion", "mean_speed"]
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,7 @@ def proximity(positions: np.ndarray, K_p: float) -> float:
 def walking(group_speeds: np.ndarray, all_speeds: np.ndarray, params: CometParams) -> float:
     """Eq. 9: ``K_w * mean(all |v|) / mean(group |v|)``; ``K_w * eta`` for a static group."""
     g = float(np.mean(group_speeds))
-    if g < params.static_speed:
+    if g < params.static_speed or g <= 0.0:          # a group at rest is static
         return params.K_w * params.eta
     return params.K_w * float(np.mean(all_speeds)) / g
 
@@ -103,21 +104,36 @@ def cohesion_level(C_tot: float, params: CometParams) -> str:
     return "medium"
 
 
+def mean_speed(people: Sequence[Person]) -> float:
+    """``mean_{all N people} |v|``, the numerator of eq. 9 (0 for an empty frame)."""
+    if not people:
+        return 0.0
+    V = np.array([p.velocity for p in people], dtype=float).reshape(-1, 2)
+    return float(np.mean(np.hypot(V[:, 0], V[:, 1])))
+
+
 def group_cohesion(group: Group, people: Sequence[Person], params: CometParams | None = None,
-                   velocities_sensed: bool = True) -> Cohesion:
+                   velocities_sensed: bool = True, *,
+                   frame_mean_speed: float | None = None) -> Cohesion:
     """Cohesion of ``group`` (n >= 2) among the ``people`` detected in the frame (eq. 12).
 
     A feature that cannot be sensed contributes 0: no faces gives ``C_i = 0``; with
-    ``velocities_sensed=False`` ``C_w = 0`` (SPEC §3).
+    ``velocities_sensed=False`` ``C_w = 0`` (SPEC §3). ``frame_mean_speed`` is
+    :func:`mean_speed` of ``people``, computed once per frame by callers that score many
+    groups (the cost is then independent of the number of people); None computes it here.
     """
-    params = CometParams() if params is None else params
+    params = check_params(params)
+    if not isinstance(group, Group):
+        raise InputError(f"group: expected a Group, got {type(group).__name__}")
+    people = check_people(people)
     if group.size < 2:
-        raise ValueError("group: cohesion needs at least two members (individuals have none)")
+        raise InputError("group: cohesion needs at least two members (individuals have none)")
     C_p = proximity(group.positions, params.K_p)
     if velocities_sensed:
-        all_speeds = np.array([p.speed for p in people]) if people else \
-            np.linalg.norm(group.velocities, axis=1)
-        C_w = walking(np.linalg.norm(group.velocities, axis=1), all_speeds, params)
+        group_speeds = np.linalg.norm(group.velocities, axis=1)
+        if frame_mean_speed is None:
+            frame_mean_speed = mean_speed(people) if people else float(np.mean(group_speeds))
+        C_w = walking(group_speeds, np.array([frame_mean_speed]), params)
     else:
         C_w = 0.0
     C_s = size(group.size, params.K_s)

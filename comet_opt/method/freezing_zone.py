@@ -17,9 +17,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from comet_opt.core.params import CometParams
+from comet_opt.core.errors import InputError
+from comet_opt.core.params import CometParams, check_params
 from comet_opt.core.problem import Zone
-from comet_opt.core.types import Group, Person, RobotState
+from comet_opt.core.types import Group, Person, RobotState, check_people, check_robot
 
 __all__ = ["to_robot_frame", "rotate_to_robot_frame", "freezing_rule", "in_sensing_box",
            "potentially_freezing_people", "group_is_potentially_freezing",
@@ -66,6 +67,7 @@ def freezing_rule(y: float, theta: float, speed: float, params: CometParams) -> 
 def potentially_freezing_people(robot: RobotState, people: Sequence[Person],
                                 params: CometParams) -> list[Person]:
     """People inside the sensing box who satisfy a freezing rule (Frozone)."""
+    robot, people, params = check_robot(robot), check_people(people), check_params(params)
     if not people:
         return []
     P = to_robot_frame(np.array([p.position for p in people]), robot)
@@ -128,6 +130,9 @@ def group_zone(group: Group, params: CometParams, cohesion: float | None = None)
     A group (two or more members) with a cohesion is a ``group`` zone, anyone else an
     ``individual`` zone; the zone moves with the group's mean velocity ``v_avg`` (eq. 13).
     """
+    if not isinstance(group, Group):
+        raise InputError(f"group: expected a Group, got {type(group).__name__}")
+    params = check_params(params)
     kind = "group" if cohesion is not None else "individual"
     return inflate(predict_group(group, params.t_h), params, cohesion, kind, group.ids,
                    group.mean_velocity)

@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from comet_opt.core.params import CometParams
+from comet_opt.core.params import CometParams, check_params
 from comet_opt.core.problem import DeviationProblem, DeviationResult, Zone
-from comet_opt.core.types import Person, RobotState, wrap_angle
+from comet_opt.core.types import Person, RobotState, check_people, check_robot, wrap_angle
 from comet_opt.solvers import solve_deviation
 
 from .freezing_zone import frozone_zone, potentially_freezing_people
@@ -72,7 +72,9 @@ def frozone_deviation(robot: RobotState, people: Sequence[Person], params: Comet
     **settings
         Passed to the solver.
     """
-    pf = potentially_freezing_people(robot, sorted(people, key=lambda p: p.id), params)
+    robot, params = check_robot(robot), check_params(params)
+    pf = potentially_freezing_people(robot, sorted(check_people(people), key=lambda p: p.id),
+                                     params)
     zone = frozone_zone(pf, params)
     if zone is None:
         return FrozoneResult("free", 0.0, None, None, None)

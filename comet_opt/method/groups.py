@@ -24,11 +24,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.cluster.hierarchy import fcluster, linkage
+from scipy.cluster.hierarchy import linkage
 from scipy.spatial.distance import squareform
 
-from comet_opt.core.params import CometParams
-from comet_opt.core.types import Group, Person
+from comet_opt.core.params import CometParams, check_params
+from comet_opt.core.types import Group, Person, check_people
 
 __all__ = ["Grouping", "compatibility_distances", "compatible", "classify_groups"]
 
@@ -81,8 +81,8 @@ def compatible(pi: Person, pj: Person, params: CometParams) -> bool:
 
 def classify_groups(people: Sequence[Person], params: CometParams | None = None) -> Grouping:
     """Classify people into groups and individuals (SPEC §2)."""
-    params = CometParams() if params is None else params
-    people = sorted(people, key=lambda p: p.id)
+    params = check_params(params)
+    people = sorted(check_people(people), key=lambda p: p.id)
     ids = [p.id for p in people]
     if len(set(ids)) != len(ids):
         raise ValueError("people: ids must be unique")
@@ -91,15 +91,62 @@ def classify_groups(people: Sequence[Person], params: CometParams | None = None)
         return Grouping([], ids)
     P = np.array([p.position for p in people])
     V = np.array([p.velocity for p in people])
-    D = compatibility_distances(P, V, params)
-    big = 10.0 * params.gamma + 1.0          # any finite stand-in above gamma acts as infinity
-    D = np.where(np.isfinite(D), D, big)
-    Z = linkage(squareform(D, checks=False), method="complete")
-    labels = fcluster(Z, t=params.gamma, criterion="distance")
-    clusters: dict[int, list[int]] = {}
-    for pid, lab in zip(ids, labels, strict=True):
-        clusters.setdefault(int(lab), []).append(pid)
-    groups = sorted((tuple(sorted(c)) for c in clusters.values() if len(c) >= 2),
-                    key=lambda g: g[0])
-    individuals = sorted(c[0] for c in clusters.values() if len(c) == 1)
+    clusters: list[list[int]] = []
+    # People farther than gamma apart are never compatible (eq. 5), and complete linkage cut
+    # at gamma never joins clusters whose every link is longer than gamma: cluster each
+    # connected component of the "within gamma" graph on its own (linear in the number of
+    # people for a crowd of bounded density, instead of an n x n matrix).
+    for comp in _near_components(P, params.gamma):
+        if comp.size == 1:
+            clusters.append([ids[comp[0]]])
+            continue
+        D = compatibility_distances(P[comp], V[comp], params)
+        if comp.size == 2:                   # one link: a pair is a group iff compatible
+            together = bool(D[0, 1] <= params.gamma)
+            clusters += [[ids[comp[0]], ids[comp[1]]]] if together else \
+                [[ids[comp[0]]], [ids[comp[1]]]]
+            continue
+        big = 10.0 * params.gamma + 1.0      # any finite stand-in above gamma acts as infinity
+        D = np.where(np.isfinite(D), D, big)
+        Z = linkage(squareform(D, checks=False), method="complete")
+        labels = _cut(Z, comp.size, params.gamma)
+        by_label: dict[int, list[int]] = {}
+        for k, lab in zip(comp, labels, strict=True):
+            by_label.setdefault(int(lab), []).append(ids[k])
+        clusters += by_label.values()
+    groups = sorted((tuple(sorted(c)) for c in clusters if len(c) >= 2), key=lambda g: g[0])
+    individuals = sorted(c[0] for c in clusters if len(c) == 1)
     return Grouping(groups, individuals)
+
+
+def _cut(Z: np.ndarray, n: int, t: float) -> list[int]:
+    """Flat clusters of a monotone linkage ``Z`` cut at height ``t``: the leaves joined by
+    merges of height at most ``t`` (what ``fcluster(Z, t, "distance")`` returns, as root
+    labels, without its per-call validation)."""
+    parent = list(range(2 * n - 1))
+    for i, (a, b, height, _) in enumerate(Z.tolist()):
+        if height <= t:
+            parent[int(a)] = parent[int(b)] = n + i
+
+    def root(k: int) -> int:
+        while parent[k] != k:
+            k = parent[k]
+        return k
+
+    return [root(k) for k in range(n)]
+
+
+def _near_components(P: np.ndarray, gamma: float) -> list[np.ndarray]:
+    """Index arrays (ascending) of the connected components of the graph joining people at
+    most ``gamma`` apart (a k-d tree query: no n x n matrix)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = P.shape[0]
+    pairs = cKDTree(P).query_pairs(gamma * (1.0 + 1e-9) + 1e-12, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    order = np.argsort(labels, kind="stable")
+    cuts = np.flatnonzero(np.diff(labels[order])) + 1
+    return np.split(order, cuts)

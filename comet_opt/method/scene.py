@@ -36,13 +36,13 @@ from typing import Any
 
 import numpy as np
 
-from comet_opt.core.params import CometParams
+from comet_opt.core.params import CometParams, check_params
 from comet_opt.core.planning import KnownGroup
 from comet_opt.core.problem import DeviationProblem, DeviationResult, Zone
-from comet_opt.core.types import Group, Person, RobotState
+from comet_opt.core.types import Group, Person, RobotState, check_people, check_robot
 from comet_opt.solvers import solve_deviation
 
-from .cohesion import Cohesion, cohesion_level, group_cohesion
+from .cohesion import Cohesion, cohesion_level, group_cohesion, mean_speed
 from .freezing_zone import (
     group_is_potentially_freezing,
     group_zone,
@@ -218,12 +218,13 @@ def scene_groups(people: Sequence[Person], params: CometParams,
     ``C_tot`` or, when None, computed by eqs. 7-12; everyone else is an individual.
     """
     by_id = {p.id: p for p in people}
+    speed = mean_speed(people)                  # eq. 9's frame mean, once per frame
     out: list[SceneGroup] = []
     if known_groups is None:
         grouping = classify_groups(people, params)
         for ids in grouping.groups:
             g = Group(tuple(by_id[i] for i in ids))
-            coh = group_cohesion(g, people, params)
+            coh = group_cohesion(g, people, params, frame_mean_speed=speed)
             out.append((g, coh, coh.C_tot, coh.level))
     else:
         grouped: set[int] = set()
@@ -234,7 +235,7 @@ def scene_groups(people: Sequence[Person], params: CometParams,
                 continue
             g = Group(members)
             if kg.cohesion is None:
-                coh = group_cohesion(g, people, params)
+                coh = group_cohesion(g, people, params, frame_mean_speed=speed)
                 out.append((g, coh, coh.C_tot, coh.level))
             else:
                 C = float(kg.cohesion)
@@ -274,15 +275,17 @@ def plan_scene(robot: RobotState, people: Sequence[Person], params: CometParams 
     **settings
         Passed to the solver.
     """
-    params = CometParams() if params is None else params
-    people = sorted(people, key=lambda p: p.id)      # results independent of input order
+    robot, params = check_robot(robot), check_params(params)
+    people = sorted(check_people(people), key=lambda p: p.id)   # independent of input order
     grouping, groups = scene_groups(people, params, known_groups)
     reports: list[GroupReport] = []
     zones: list[Zone] = []
+    # cheap pre-filter of Definition V.1, for everyone at once (the full test checks again)
+    in_box = dict(zip([p.id for p in people], in_sensing_box(to_robot_frame(
+        np.array([p.position for p in people]).reshape(-1, 2), robot), params).tolist(),
+        strict=True))
     for g, breakdown, C_tot, level in groups:
-        # cheap pre-filter of Definition V.1 (the full test checks the box again)
-        pf = bool(in_sensing_box(to_robot_frame(g.positions, robot), params).any()) and \
-            group_is_potentially_freezing(robot, g, params)
+        pf = any(in_box[i] for i in g.ids) and group_is_potentially_freezing(robot, g, params)
         zi = None
         if pf:
             zi = len(zones)

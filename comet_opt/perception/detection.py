@@ -19,6 +19,8 @@ from typing import Protocol
 import cv2
 import numpy as np
 
+from comet_opt.core.errors import InputError
+
 __all__ = ["Detection", "Detector", "HOGDetector", "YoloOnnxDetector", "decode_yolov8",
            "letterbox"]
 
@@ -146,6 +148,15 @@ def decode_yolov8(output: np.ndarray, scale: float = 1.0, pad: tuple[float, floa
     return [Detection(boxes[k], scores[k]) for k in keep]
 
 
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return (lines[0] if lines else type(exc).__name__)[:200]
+
+
+def _bad_model(model: Path, exc: BaseException) -> InputError:
+    return InputError(f"yolo model: {model} is not a readable ONNX model ({_first_line(exc)})")
+
+
 class YoloOnnxDetector:
     """A YOLOv8-style ONNX person detector (the model file is the user's).
 
@@ -177,15 +188,21 @@ class YoloOnnxDetector:
                 if backend == "onnxruntime":
                     raise
             else:
-                self._session = ort.InferenceSession(str(model),
-                                                     providers=["CPUExecutionProvider"])
+                try:
+                    self._session = ort.InferenceSession(str(model),
+                                                         providers=["CPUExecutionProvider"])
+                except Exception as exc:  # noqa: BLE001 - onnxruntime's errors are not typed
+                    raise _bad_model(model, exc) from None
                 inp = self._session.get_inputs()[0]
                 self._input_name = inp.name
                 shape = inp.shape
                 if input_size is None and isinstance(shape[-1], int):
                     input_size = int(shape[-1])
         if self._session is None:
-            self._net = cv2.dnn.readNetFromONNX(str(model))
+            try:
+                self._net = cv2.dnn.readNetFromONNX(str(model))
+            except cv2.error as exc:
+                raise _bad_model(model, exc) from None
         self.backend = "onnxruntime" if self._session is not None else "opencv"
         self.name = f"yolo-{self.backend}"
         self.input_size = int(input_size or 640)
@@ -194,11 +211,15 @@ class YoloOnnxDetector:
         """Network output for a BGR image, with the letterbox scale and padding."""
         img, r, left, top = letterbox(color, self.input_size)
         blob = cv2.dnn.blobFromImage(img, 1 / 255.0, swapRB=True)
-        if self._session is not None:
-            out = self._session.run(None, {self._input_name: blob})[0]
-        else:
-            self._net.setInput(blob)
-            out = self._net.forward()
+        try:
+            if self._session is not None:
+                out = self._session.run(None, {self._input_name: blob})[0]
+            else:
+                self._net.setInput(blob)
+                out = self._net.forward()
+        except Exception as exc:  # noqa: BLE001 - backend errors are not typed
+            raise InputError(f"yolo model: cannot run on a {self.input_size}x{self.input_size} "
+                             f"image ({_first_line(exc)})") from None
         return np.asarray(out), r, left, top
 
     def detect(self, color: np.ndarray) -> list[Detection]:

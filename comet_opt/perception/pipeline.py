@@ -24,7 +24,7 @@ import numpy as np
 from comet_opt.core.params import CometParams
 from comet_opt.core.planning import KnownGroup
 from comet_opt.core.types import Face, Person
-from comet_opt.method.cohesion import Cohesion, group_cohesion
+from comet_opt.method.cohesion import Cohesion, group_cohesion, mean_speed
 from comet_opt.method.group_tracking import GroupTracker
 from comet_opt.method.groups import Grouping
 
@@ -159,7 +159,8 @@ class PerceptionPipeline:
         timings["faces"] = (t3 - t2) * 1e3
         grouping = self.groups.step(people)
         by_id = {p.id: p for p in people}
-        cohesion = [group_cohesion(g, people, self.params)
+        speed = mean_speed(people)
+        cohesion = [group_cohesion(g, people, self.params, frame_mean_speed=speed)
                     for g in grouping.as_groups(people)] if by_id else []
         timings["groups_cohesion"] = (time.perf_counter() - t3) * 1e3
         return Perception(frame.timestamp, people, boxes, robot_pos, grouping, cohesion, timings)

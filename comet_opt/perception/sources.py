@@ -28,6 +28,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from comet_opt.core.errors import InputError
+
 from .frames import Intrinsics, Odometry, RGBDFrame
 
 __all__ = ["FolderSource", "RosbagSource", "RealSenseSource", "RealSenseError", "open_source",
@@ -39,6 +41,8 @@ def _intrinsics(data: dict, where: str) -> Intrinsics:
         return Intrinsics(*(data[k] for k in ("width", "height", "fx", "fy", "cx", "cy")))
     except KeyError as exc:
         raise ValueError(f"{where}: missing field {exc.args[0]!r}") from None
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InputError(f"{where}: bad intrinsics ({exc})") from None
 
 
 class FolderSource:
@@ -49,10 +53,17 @@ class FolderSource:
         meta_path = self.root / "intrinsics.json"
         if not meta_path.is_file():
             raise ValueError(f"{self.root}: no intrinsics.json (not an RGB-D folder)")
-        meta = json.loads(meta_path.read_text())
+        from comet_opt.core.contracts import load_json
+
+        meta = load_json(meta_path)
+        if not isinstance(meta, dict):
+            raise InputError(f"{meta_path}: expected an object")
         self.intrinsics = _intrinsics(meta, str(meta_path))
-        self.depth_scale = float(meta.get("depth_scale", 0.001))
-        self.fps = float(meta.get("fps", 15.0))
+        try:
+            self.depth_scale = float(meta.get("depth_scale", 0.001))
+            self.fps = float(meta.get("fps", 15.0))
+        except (TypeError, ValueError):
+            raise InputError(f"{meta_path}: depth_scale and fps must be numbers") from None
         self.colors = sorted((self.root / "color").glob("*.*"))
         if not self.colors:
             raise ValueError(f"{self.root}/color: no images")
@@ -222,10 +233,26 @@ class RosbagSource:
         return topics
 
     def __iter__(self) -> Iterator[RGBDFrame]:
-        from rosbags.highlevel import AnyReader
+        import sqlite3
+        import struct
+
+        from rosbags.highlevel import AnyReader, AnyReaderError
+        from rosbags.rosbag2 import ReaderError
         from rosbags.typesys import Stores, get_typestore
 
-        with AnyReader([self.path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        try:
+            yield from self._read(AnyReader, get_typestore(Stores.ROS2_HUMBLE))
+        except (AnyReaderError, ReaderError, sqlite3.Error, KeyError, IndexError,
+                AttributeError, struct.error, UnicodeDecodeError) as exc:
+            # a damaged or foreign file: rosbags' own errors, or a message that does not
+            # deserialise as the type its connection claims
+            lines = str(exc).strip().splitlines()
+            raise InputError(f"{self.path}: not a readable rosbag2 recording "
+                             f"({type(exc).__name__}: {lines[0][:200] if lines else ''})"
+                             ) from None
+
+    def _read(self, AnyReader, typestore) -> Iterator[RGBDFrame]:
+        with AnyReader([self.path], default_typestore=typestore) as reader:
             topics = self._guess(reader.connections)
             wanted = [c for c in reader.connections if c.topic in topics.values()]
             raw_images: dict[str, list] = {"color": [], "depth": []}
@@ -752,7 +779,14 @@ def open_source(spec: str, n_frames: int = 60):
     if spec.startswith("synthetic"):
         from .synthetic import demo_scene
 
-        n = int(spec.split(":", 1)[1]) if ":" in spec else n_frames
+        arg = spec.split(":", 1)[1] if ":" in spec else None
+        if spec != "synthetic" and arg is None or arg is not None and (
+                not arg.isdigit() or len(arg) > 7):
+            raise InputError(f"source: expected 'synthetic' or 'synthetic:N' with N >= 1 "
+                             f"frames, got {spec[:40]!r}")
+        n = int(arg) if arg is not None else n_frames
+        if n < 1:
+            raise InputError(f"source: synthetic:N needs N >= 1, got {n}")
         return demo_scene(n)
     if spec == "realsense":
         return RealSenseSource(n_frames=n_frames)

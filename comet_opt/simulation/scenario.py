@@ -21,7 +21,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -261,13 +260,9 @@ class Scenario:
 
 def save_scenario(scenario: Scenario, path: str | os.PathLike) -> Path:
     """Write the scenario as JSON (atomically: a temporary file renamed into place)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(scenario.to_json(), fh)
-    os.replace(tmp, path)
-    return path
+    from comet_opt.core.files import write_json
+
+    return write_json(path, scenario.to_json(), indent=None)
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
