@@ -1,4 +1,5 @@
-"""Scaling of ``comet-opt plan`` with the number of people (issue 13 item 7: linear, not per group).
+"""Scaling of ``comet-opt plan`` with the number of people (issue 13 item 7: linear).
+
 
 For crowds of 1,000 to 10,000 people (clusters of 1-3 walking together or standing, 0.3
 people per m^2, the robot in the middle) it prints, measured side by side in one run:
@@ -11,9 +12,10 @@ people per m^2, the robot in the middle) it prints, measured side by side in one
   one complete linkage for everyone (SPEC §2 as stated), up to 3,000 people (its memory grows
   with ``n^2``), with ``same`` saying whether both give the same groups;
 * ``cli`` — the whole ``comet-opt plan`` command on the scene file (interpreter start and
-  imports included), for the largest crowd.
+  imports included), for the largest crowd the JSON contract accepts (5,000 people,
+  ``comet_opt.core.contracts.LIMITS``; the library takes any number).
 
-    python benchmarks/bench_plan.py [--sizes 1000 3000 10000] [--json] [--out FILE.json]
+    python benchmarks/bench_plan.py [--sizes 1000 3000 5000 10000] [--json] [--out FILE.json]
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
+from comet_opt.core.contracts import LIMITS
 from comet_opt.core.params import CometParams
 from comet_opt.core.types import Person, RobotState
 from comet_opt.method.groups import classify_groups, compatibility_distances
@@ -77,7 +80,7 @@ def best_of(fn, repeats: int) -> float:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 3000, 10000])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 3000, 5000, 10000])
     ap.add_argument("--repeats", type=int, default=3, help="timed runs, best kept")
     ap.add_argument("--dense-max", type=int, default=3000,
                     help="largest crowd for the dense reference")
@@ -100,7 +103,7 @@ def main(argv=None) -> int:
                        same=dense_groups(people, params) == classify_groups(people,
                                                                              params).groups)
         rows.append(row)
-    n = max(args.sizes)
+    n = min(max(args.sizes), LIMITS.max_people)
     with tempfile.TemporaryDirectory() as tmp:
         scene = {"robot": {"position": [0.0, 0.0], "heading": 0.0, "velocity": [0.5, 0.0],
                            "goal": [10.0, 0.0]},

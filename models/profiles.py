@@ -161,11 +161,13 @@ PROFILES: Mapping[str, RobotProfile] = MappingProxyType({p.name: p for p in (
 
 
 def get_profile(name: str) -> RobotProfile:
-    """The built-in profile ``name``; a KeyError lists the known names."""
-    try:
-        return PROFILES[name]
-    except KeyError:
-        raise KeyError(f"profile {name!r} is unknown; known: {', '.join(PROFILES)}") from None
+    """The built-in profile ``name``; a KeyError (:class:`~comet_opt.core.errors.UnknownName`)
+    lists the known names."""
+    from comet_opt.core.errors import UnknownName
+
+    if not isinstance(name, str) or name not in PROFILES:
+        raise UnknownName(f"profile {name!r:.40} is unknown; known: {', '.join(PROFILES)}")
+    return PROFILES[name]
 
 
 def load_profile_yaml(path: str | Path) -> RobotProfile:

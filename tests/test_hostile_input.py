@@ -570,6 +570,37 @@ def test_public_api_raises_only_its_own_errors():
     assert not leaks, "\n".join(leaks[:20])
 
 
+def test_planner_api_raises_only_its_own_errors():
+    from comet_opt.core.errors import CometOptError
+    from comet_opt.core.planning import Observation
+    from comet_opt.core.types import Person
+    from comet_opt.models.profiles import get_profile
+    from comet_opt.planners import make_planner
+    from comet_opt.planners.base import PlannerContext
+
+    ctx = PlannerContext(get_profile("turtlebot2"), 0.1)
+    calls = {"make_planner": (make_planner, ["dwa-comet", ctx]),
+             "get_profile": (get_profile, ["turtlebot2"]),
+             "Observation": (Observation, [0.0, [0, 0], 0.0, 0.3, 0.0, [10, 0], ()])}
+    for name in ("dwa", "dwa-frozone", "dwa-comet", "mpc-comet"):
+        obs = Observation(0.0, [0, 0], 0.0, 0.3, 0.0, [10, 0], (Person(1, [2, 0], [0, 0]),))
+        calls[f"{name}.step"] = (make_planner(name, ctx).step, [obs])
+    leaks = []
+    for name, (fn, args) in calls.items():
+        fn(*args)
+        for i in range(len(args)):
+            for wrong in WRONG:
+                a = list(args)
+                a[i] = wrong
+                try:
+                    fn(*a)
+                except CometOptError:
+                    pass
+                except Exception as exc:  # noqa: BLE001 - collected and reported below
+                    leaks.append(f"{name} arg {i} = {wrong!r:.30}: {type(exc).__name__}")
+    assert not leaks, "\n".join(leaks[:20])
+
+
 def test_numpy_scalars_are_accepted():
     from comet_opt.core.params import CometParams
     from comet_opt.core.problem import DeviationProblem
@@ -689,6 +720,42 @@ def test_plan_reads_speeds_once_per_frame(monkeypatch):
     sp = plan(RobotState([0, 0], 0.0, [0.5, 0], [10, 0]), people)
     assert len([r for r in sp.reports if r.is_group]) >= 100
     assert calls <= 2 * len(people)
+
+
+def _crowd(n, seed=0):
+    from comet_opt.core.types import Person
+
+    rng = np.random.default_rng(seed)
+    side = float(np.sqrt(n / 0.3))                  # constant density: 0.3 people per m^2
+    people = []
+    while len(people) < n:
+        c = rng.uniform(-side / 2, side / 2, 2)
+        v = rng.normal(0, 0.8, 2) if rng.random() < 0.8 else np.zeros(2)
+        for _ in range(min(int(rng.integers(1, 4)), n - len(people))):
+            people.append(Person(len(people), c + rng.normal(0, 0.4, 2),
+                                 v + rng.normal(0, 0.03, 2)))
+    return people
+
+
+def test_plan_work_grows_linearly_with_the_crowd():
+    """Function calls (a deterministic count, not a timing) of plan + to_json for a crowd and
+    one four times larger at the same density: about 4x when linear, 16x when quadratic."""
+    import cProfile
+    import pstats
+
+    from comet_opt.core.types import RobotState
+    from comet_opt.method.scene import plan
+
+    robot = RobotState([0, 0], 0.0, [0.5, 0], [10, 0])
+    calls = []
+    for n in (300, 1200):
+        people = _crowd(n)
+        prof = cProfile.Profile()
+        prof.enable()
+        plan(robot, people).to_json()
+        prof.disable()
+        calls.append(pstats.Stats(prof).total_calls)
+    assert calls[1] / calls[0] < 6, calls
 
 
 # -- fuzz: mutated valid documents ------------------------------------------------------------

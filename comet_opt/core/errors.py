@@ -11,7 +11,7 @@ backend at run time are :class:`SolverError`; an unknown or uninstalled backend 
 from __future__ import annotations
 
 __all__ = ["CometOptError", "InputError", "ProblemError", "ParamsError", "UsageError",
-           "SolverError", "SolverNotFound"]
+           "UnknownName", "SolverError", "SolverNotFound"]
 
 
 class CometOptError(Exception):
@@ -32,6 +32,13 @@ class ParamsError(InputError):
 
 class UsageError(InputError):
     """Bad input on the command line or in an input file; the message names the field."""
+
+
+class UnknownName(InputError, KeyError):
+    """An unknown registry name (a planner, a robot profile); also a ``KeyError``."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable.
+        return str(self.args[0]) if self.args else ""
 
 
 class SolverError(CometOptError):

@@ -16,9 +16,9 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from .errors import InputError
-from .types import Person, RobotState, as_vector
+from .types import Person, RobotState, as_vector, check_people
 
-__all__ = ["Command", "KnownGroup", "Observation", "Planner"]
+__all__ = ["Command", "KnownGroup", "Observation", "Planner", "check_observation"]
 
 
 @dataclass(frozen=True)
@@ -122,11 +122,7 @@ class Observation:
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", as_vector(self.position, 2, "observation.position"))
         object.__setattr__(self, "goal", as_vector(self.goal, 2, "observation.goal"))
-        people = tuple(self.people)
-        for k, p in enumerate(people):
-            if not isinstance(p, Person):
-                raise InputError(f"observation.people[{k}]: expected a Person, got "
-                                 f"{type(p).__name__}")
+        people = tuple(check_people(self.people, "observation.people"))
         object.__setattr__(self, "people", people)
         if self.groups is not None:
             object.__setattr__(self, "groups", tuple(self.groups))
@@ -179,3 +175,12 @@ class Planner(Protocol):
         ...
 
 
+
+
+def check_observation(observation: Observation) -> Observation:
+    """``observation`` itself when it is an :class:`Observation` (else an :class:`InputError`);
+    what a planner's ``step`` checks first."""
+    if not isinstance(observation, Observation):
+        raise InputError(f"observation: expected an Observation, got "
+                         f"{type(observation).__name__}")
+    return observation

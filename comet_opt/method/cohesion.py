@@ -125,7 +125,8 @@ def group_cohesion(group: Group, people: Sequence[Person], params: CometParams |
     params = check_params(params)
     if not isinstance(group, Group):
         raise InputError(f"group: expected a Group, got {type(group).__name__}")
-    people = check_people(people)
+    if frame_mean_speed is None:
+        people = check_people(people)       # read only here: O(N) once per frame otherwise
     if group.size < 2:
         raise InputError("group: cohesion needs at least two members (individuals have none)")
     C_p = proximity(group.positions, params.K_p)

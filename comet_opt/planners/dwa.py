@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from comet_opt.core.planning import Command, Observation
+from comet_opt.core.planning import Command, Observation, check_observation
 from comet_opt.core.types import wrap_angle
 from comet_opt.models.profiles import RobotProfile
 
@@ -445,5 +445,5 @@ class DWAPlanner(BasePlanner):
         return cmd
 
     def step(self, observation: Observation) -> Command:
-        cmd = self.control(observation)
+        cmd = self.control(check_observation(observation))
         return Command(cmd.v, cmd.omega, cmd.admissible, cmd.mode or "free")

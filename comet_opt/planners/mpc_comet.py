@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from comet_opt.core.errors import InputError
-from comet_opt.core.planning import Command, Observation
+from comet_opt.core.planning import Command, Observation, check_observation
 
 from .base import PlannerContext
 from .dwa import person_radii, window_admissible
@@ -84,7 +84,7 @@ class MPCComet(SteeredPlanner):
     def step(self, observation: Observation) -> Command:
         from comet_opt.solvers.mpc import MPCObservation
 
-        obs = observation
+        obs = check_observation(observation)
         self.scene = scene = self.layer.scene(obs)
         res = scene.comet
         zones = [z for z in scene.zones if z.kind != "cone"]

@@ -21,6 +21,8 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 
+from comet_opt.core.errors import UnknownName, UsageError
+
 from .base import BasePlanner, Planner, PlannerContext, PlannerOptions
 
 __all__ = ["PlannerFactory", "register_planner", "planner_factory", "available_planners",
@@ -68,12 +70,15 @@ class _Registry:
         self.factories: dict[str, PlannerFactory] = {}
 
     def get(self, name: str) -> PlannerFactory:
+        if not isinstance(name, str):
+            raise UnknownName(f"planner: expected a name, got {type(name).__name__}; "
+                              f"available: {', '.join(self.names())}")
         if name in self.factories:
             return self.factories[name]
         if name in BUILTIN_PLANNERS:
             return _builtin(name)
-        raise KeyError(f"planner {name!r} is not registered; available: "
-                       f"{', '.join(self.names())}")
+        raise UnknownName(f"planner {name!r} is not registered; available: "
+                          f"{', '.join(self.names())}")
 
     def names(self) -> list[str]:
         return list(BUILTIN_PLANNERS) + [n for n in self.factories if n not in BUILTIN_PLANNERS]
@@ -112,4 +117,7 @@ def available_planners() -> list[str]:
 
 def make_planner(name: str, context: PlannerContext) -> Planner:
     """A fresh planner ``name`` for one trial."""
-    return planner_factory(name)(context)
+    factory = planner_factory(name)
+    if not isinstance(context, PlannerContext):
+        raise UsageError(f"context: expected a PlannerContext, got {type(context).__name__}")
+    return factory(context)

@@ -32,7 +32,7 @@ import math
 from dataclasses import dataclass
 
 from comet_opt.core.errors import InputError
-from comet_opt.core.planning import Command, Observation
+from comet_opt.core.planning import Command, Observation, check_observation
 from comet_opt.core.types import RobotState
 from comet_opt.method.scene import ScenePlan, plan_scene
 from comet_opt.models.profiles import RobotProfile
@@ -176,7 +176,7 @@ class SteeredPlanner(BasePlanner):
         raise NotImplementedError
 
     def step(self, observation: Observation) -> Command:
-        steer, self.scene = self.layer.steer(observation)
+        steer, self.scene = self.layer.steer(check_observation(observation))
         cmd = self.base.control(observation, steer.direction, steer.relaxed_ids,
                                 steer.speed_cap)
         phi = 0.0 if steer.phi is None or steer.mode == "free" else float(steer.phi)
