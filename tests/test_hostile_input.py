@@ -151,6 +151,12 @@ def test_sizes_are_capped(capsys, tmp_path):
     assert_one_line_error(*cli(capsys, ["deviation", f]), "zones[0].polygon", "10000")
     f = write(tmp_path, dict(PROBLEM, zones=[{"polygon": ring[:9000], "cohesion": 1.0}] * 12))
     assert_one_line_error(*cli(capsys, ["deviation", f]), "zones", "100000")
+    f = write(tmp_path, dict(PROBLEM, zones=[{"polygon": ring[:6000], "cohesion": 1.0}]))
+    assert_one_line_error(*cli(capsys, ["deviation", f]), "zones", "edges", "5000")
+    cloud = np.random.default_rng(0).uniform([0.5, -1], [1.5, 1], (9000, 2)).tolist()  # few edges
+    f = write(tmp_path, dict(PROBLEM, zones=[{"polygon": cloud, "cohesion": 1.0}]))
+    code, out, err = cli(capsys, ["deviation", f])
+    assert code == 0 and strict_json(out)["mode"] == "avoid", err
     person = SCENE["people"][1]
     people = [dict(person, id=i) for i in range(5001)]
     f = write(tmp_path, dict(SCENE, people=people))

@@ -47,7 +47,10 @@ class Limits:
     max_horizon : float
         ``horizon`` (s).
     max_zones, max_vertices, max_total_vertices : int
-        Zones per problem, vertices per polygon, vertices per problem.
+        Zones per problem, points per polygon, points per problem (as given).
+    max_total_edges : int
+        Edges of the zones' convex hulls in all: the exact solver's work and memory grow with
+        edges times cut angles (about 4 s and 0.8 GB at the limit, path mode, 2 busy cores).
     max_people : int
         People per scene.
     max_cohesion : float
@@ -65,6 +68,7 @@ class Limits:
     max_zones: int = 1_000
     max_vertices: int = 10_000
     max_total_vertices: int = 100_000
+    max_total_edges: int = 5_000
     max_people: int = 5_000
     max_cohesion: float = 1e6
     max_id: int = 2**63 - 1
@@ -303,6 +307,10 @@ def parse_deviation_problem(data: Any, limits: Limits = LIMITS) -> DeviationProb
         raise InputError(f"zones: {total} vertices in all, more than the limit of "
                          f"{limits.max_total_vertices}")
     zones = [_zone(zr, k, limits) for k, zr in enumerate(zones_raw)]
+    edges = sum(z.A.shape[0] for z in zones)
+    if edges > limits.max_total_edges:
+        raise InputError(f"zones: {edges} edges of convex hulls in all, more than the limit of "
+                         f"{limits.max_total_edges}")
     constraint = data.get("constraint")
     if constraint is None:
         constraint = "endpoint"
