@@ -57,10 +57,10 @@ def worker_main(conn, log_path: str) -> None:
             return
         if request is None:
             return
-        module, function, problem, settings = request
+        module, function, args, kwargs = request
         try:
             fn = getattr(importlib.import_module(module), function)
-            reply: tuple[str, Any] = ("ok", fn(problem, **settings))
+            reply: tuple[str, Any] = ("ok", fn(*args, **kwargs))
         except BaseException as exc:  # noqa: BLE001 - everything goes back to the caller
             reply = ("raise", exc)
         try:
@@ -151,7 +151,54 @@ class SolverWorker:
         lines = [ln for ln in lines if ln]
         return lines[-1][:200] if lines else ""
 
-    # -- solving ---------------------------------------------------------------------------
+    # -- calling ---------------------------------------------------------------------------
+    def _roundtrip(self, request: tuple, limit: float | None) -> tuple:
+        """Send ``request`` and wait: ``("ok", value)``, ``("raise", exc)``,
+        ``("timeout", seconds)`` or ``("crashed", seconds, how, last_output)``."""
+        if self._proc is None or not self._proc.is_alive():
+            self._discard()
+            self._start()
+        t0 = time.perf_counter()
+        try:
+            self._conn.send(request)
+        except (BrokenPipeError, EOFError, OSError):
+            pass                                    # the child died: reported below
+        try:
+            ready = self._conn.poll(limit)
+        except (EOFError, OSError):
+            ready = True
+        seconds = time.perf_counter() - t0
+        if not ready:
+            self._discard()
+            return ("timeout", seconds)
+        try:
+            return self._conn.recv()
+        except (EOFError, OSError):
+            self._proc.join(5.0)
+            how = _signal_name(self._proc.exitcode)
+            last = self._last_output()
+            self._discard()
+            return ("crashed", seconds, how, last)
+
+    def call(self, module: str, function: str, *args, timeout: float | None = ...,
+             **kwargs) -> Any:  # type: ignore[assignment]
+        """``module.function(*args, **kwargs)`` in the worker process (arguments and result
+        pickled); a crash or a call longer than ``timeout`` (s; default: the worker's) is a
+        :class:`~comet_opt.core.errors.SolverError` naming it, exceptions of the function are
+        raised here."""
+        limit = self.timeout if timeout is ... else timeout
+        reply = self._roundtrip((module, function, args, kwargs), limit)
+        if reply[0] == "ok":
+            return reply[1]
+        if reply[0] == "raise":
+            raise reply[1]
+        if reply[0] == "timeout":
+            raise SolverError(f"{module}.{function} killed after {limit:g} s (worker time "
+                              "limit)")
+        _, _, how, last = reply
+        raise SolverError(f"{module}.{function} crashed its worker process ({how}"
+                          + (f": {last})" if last else ")"))
+
     def solve(self, problem: DeviationProblem, solver: str = "exact", *,
               timeout: float | None = ..., **settings) -> DeviationResult:  # type: ignore[assignment]
         """Solve ``problem`` with the registered ``solver`` in the worker process.
@@ -169,40 +216,21 @@ class SolverWorker:
                                f"{type(problem).__name__}")
         info = solver_info(solver)
         limit = self.timeout if timeout is ... else timeout
-        if self._proc is None or not self._proc.is_alive():
-            self._discard()
-            self._start()
-        t0 = time.perf_counter()
-        try:
-            self._conn.send((info.module, info.function, problem, settings))
-        except (BrokenPipeError, EOFError, OSError):
-            pass                                    # the child died: reported below
-        ready = False
-        try:
-            ready = self._conn.poll(limit)
-        except (EOFError, OSError):
-            ready = True
-        seconds = time.perf_counter() - t0
-        if not ready:
-            self._discard()
-            return _failed(problem, solver, "time_limit", seconds,
+        reply = self._roundtrip((info.module, info.function, (problem,), settings), limit)
+        if reply[0] == "ok":
+            return reply[1]
+        if reply[0] == "raise":
+            raise reply[1]
+        if reply[0] == "timeout":
+            return _failed(problem, solver, "time_limit", reply[1],
                            {"killed": True,
                             "message": f"solver {solver!r} killed after {limit:g} s "
                                        "(worker time limit)"})
-        try:
-            kind, payload = self._conn.recv()
-        except (EOFError, OSError):
-            self._proc.join(5.0)
-            how = _signal_name(self._proc.exitcode)
-            last = self._last_output()
-            self._discard()
-            message = f"solver {solver!r} crashed its worker process ({how}" + \
-                (f": {last})" if last else ")")
-            return _failed(problem, solver, "error", seconds,
-                           {"crashed": how, "output": last, "message": message})
-        if kind == "raise":
-            raise payload
-        return payload
+        _, seconds, how, last = reply
+        message = f"solver {solver!r} crashed its worker process ({how}" + \
+            (f": {last})" if last else ")")
+        return _failed(problem, solver, "error", seconds,
+                       {"crashed": how, "output": last, "message": message})
 
 
 def _stop(proc, conn, log: str | None) -> None:

@@ -444,6 +444,13 @@ def test_deviation_command_survives_an_abort(capfd, plugin_solvers, tmp_path):
     assert res["solver"]["status"] == "error"
 
 
+def test_plan_command_survives_an_abort(capfd, plugin_solvers, tmp_path):
+    code = main(["plan", str(write(tmp_path, SCENE)), "--solver", "crash"])
+    out, err = capfd.readouterr()
+    assert code == 1 and out == ""
+    assert len(err.strip().splitlines()) == 1 and "SIGABRT" in err, err
+
+
 def test_hanging_solver_is_killed_at_the_time_limit(capsys, plugin_solvers, tmp_path):
     from comet_opt.solvers import solve_isolated
 

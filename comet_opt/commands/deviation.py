@@ -52,8 +52,9 @@ def run(args) -> int:
     print(json_text(out))
     if result.status in FAILURE_STATUSES:
         msg = " ".join(str(result.extras.get("message", "")).split()) or "no message"
+        what = ("the output is the best admissible answer found before that" if result.found
+                else "the output is the safe fallback (mode infeasible: stop)")
         print(f"comet-opt deviation: failed: solver {args.solver!r} ended with status "
-              f"{result.status} ({msg}); the output is the safe fallback (mode infeasible: "
-              "stop)", file=sys.stderr)
+              f"{result.status} ({msg}); {what}", file=sys.stderr)
         return 1
     return 0

@@ -34,6 +34,21 @@ __all__ = ["FILE_MODE", "read_bounded", "json_text", "atomic_write", "write_json
 FILE_MODE = 0o644
 
 
+def _umask() -> int:
+    """The process umask, read without changing it where Linux shows it (no race with other
+    threads creating files), else by setting and restoring it."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def read_bounded(path: str | os.PathLike, limit: int) -> bytes:
     """The bytes of ``path`` (``-``: standard input), refusing more than ``limit`` bytes.
 
@@ -105,9 +120,7 @@ def atomic_write(path: str | os.PathLike, content: str | bytes | Callable[[str],
             data = content.encode("utf-8") if isinstance(content, str) else bytes(content)
             with os.fdopen(fd, "wb") as fh:
                 fh.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, FILE_MODE & ~umask)
+        os.chmod(tmp, FILE_MODE & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
