@@ -302,6 +302,19 @@ def test_unwritable_out_is_noticed_before_computing(capsys, tmp_path, argv):
     assert time.perf_counter() - t0 < 20      # before the work (a sweep, a benchmark)
 
 
+@pytest.mark.parametrize("argv", [
+    ["bench", "--set", "/dev/zero", "--solvers", "exact", "--mpc-backends", "none",
+     "--throughput", "--out", "{tmp}/b"],
+    ["verify", "--problems", "/dev/zero", "--solvers", "batched", "--scenes", "0"],
+    ["bench", "--set", "{tmp}/garbage.jsonl", "--solvers", "exact", "--mpc-backends", "none",
+     "--throughput", "--out", "{tmp}/b"],
+])
+def test_problem_set_files_are_bounded(capsys, tmp_path, argv):
+    (tmp_path / "garbage.jsonl").write_bytes(b"\xff\xfe" + os.urandom(64))
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert_one_line_error(*cli(capsys, argv))
+
+
 def test_plan_plot_path_checked_first(capsys, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")

@@ -129,19 +129,23 @@ def save_testset(testset: TestSet, path: str | Path) -> Path:
 
 def load_testset(path: str | Path) -> TestSet:
     """Read a test set written by :func:`save_testset`; errors name the line."""
-    from comet_opt.core.errors import UsageError
+    from comet_opt.core.errors import InputError, UsageError
+    from comet_opt.core.files import read_bounded
 
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise UsageError(f"{path}: cannot read ({exc.strerror})") from None
+        lines = read_bounded(path, 256 * 2**20).decode("utf-8").splitlines()
+    except InputError as exc:
+        raise UsageError(str(exc)) from None
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"{path}: not UTF-8 text (invalid byte at offset {exc.start})") from None
     if not lines:
         raise UsageError(f"{path}: empty test set file")
     try:
         head = json.loads(lines[0])
         name, meta = str(head["testset"]), dict(head.get("meta", {}))
-    except (json.JSONDecodeError, KeyError, TypeError):
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError,
+            RecursionError):
         raise UsageError(f"{path}:1: expected {{\"testset\": name, \"meta\": {{...}}}}") from None
     cases: list[Any] = []
     for i, line in enumerate(lines[1:], start=2):
@@ -158,8 +162,9 @@ def load_testset(path: str | Path) -> TestSet:
                 cases.append(MPCCase.from_json(data))
             else:
                 raise UsageError(f"{path}:{i}: kind: unknown {kind!r}")
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-            raise UsageError(f"{path}:{i}: {exc}") from None
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError,
+                RecursionError) as exc:
+            raise UsageError(f"{path}:{i}: {' '.join(str(exc).split())[:200]}") from None
     names = [c.name for c in cases]
     if len(set(names)) != len(names):
         raise UsageError(f"{path}: case names must be unique")

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.cluster.hierarchy import linkage
 from scipy.spatial.distance import squareform
 
+from comet_opt.core.errors import InputError
 from comet_opt.core.params import CometParams, check_params
 from comet_opt.core.types import Group, Person, check_people
 
@@ -85,7 +86,7 @@ def classify_groups(people: Sequence[Person], params: CometParams | None = None)
     people = sorted(check_people(people), key=lambda p: p.id)
     ids = [p.id for p in people]
     if len(set(ids)) != len(ids):
-        raise ValueError("people: ids must be unique")
+        raise InputError("people: ids must be unique")
     n = len(people)
     if n < 2:
         return Grouping([], ids)
