@@ -216,7 +216,8 @@ class SolverWorker:
                                f"{type(problem).__name__}")
         info = solver_info(solver)
         limit = self.timeout if timeout is ... else timeout
-        reply = self._roundtrip((info.module, info.function, (problem,), settings), limit)
+        kwargs = {**dict(info.settings), **settings}          # e.g. qp-<backend>'s backend
+        reply = self._roundtrip((info.module, info.function, (problem,), kwargs), limit)
         if reply[0] == "ok":
             return reply[1]
         if reply[0] == "raise":

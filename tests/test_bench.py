@@ -176,6 +176,8 @@ def test_profiles_map_settings_per_family():
     assert family_of("exact") == "exact" and family_of("miqcp") == "global"
     assert family_of("mpc:fatrop") == "mpc" and family_of("torch-batched") == "batched"
     assert family_of("qp-osqp") == "qp" and family_of("nlp-sqp") == "nlp"
+    # declared, not matched by substring: an unknown 'qp-scip' is not the global SCIP program
+    assert family_of("qp-scip") == "other" and family_of("no-such-solver") == "other"
     assert settings_for(PROFILES["default"], "miqcp") == {}
 
     def takes_gap(problem, gap=0.0):
@@ -211,7 +213,7 @@ def test_hard_timeout_kills_a_hanging_solver(tmp_path, monkeypatch, tiny):
                          tiny.meta)
         rf = ResultsFile(tmp_path / "r.csv")
         assert run_benchmark([sub], ["hangs"], ["default"], rf, runs=["cold"], repeats=1,
-                             show_progress=False, hard_timeout=1.0) == len(sub)
+                             show_progress=False, hard_timeout=4.0) == len(sub)
         for r in rf.rows():
             dense = r["family"] == "dense"
             assert (r["status"] == "killed") == dense

@@ -31,7 +31,9 @@ def compute(robot, people, params, solver: str = "exact", plot: str | None = Non
     from comet_opt.solvers import register_solver, registered_solvers
 
     if entry is not None and registered_solvers().get(solver) != entry:
-        register_solver(solver, *entry)
+        register_solver(solver, entry.module, entry.function, entry.extra, entry.kind,
+                        entry.requires, entry.description, entry.family, entry.native,
+                        entry.time_limit)
 
     scene = plan(robot, people, params, solver=solver, **(settings or {}))
     out = scene.to_json()

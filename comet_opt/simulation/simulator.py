@@ -2,7 +2,8 @@
 
 The robot is the unicycle of :mod:`comet_opt.models.unicycle` (speeds in the state, the
 commanded speeds reached through accelerations clipped to the profile's limits, integrated
-exactly over the control period). One trial ends when the robot is within
+exactly over the control period; it reverses down to the profile's ``max_reverse`` when a
+planner asks for a negative speed). One trial ends when the robot is within
 ``goal_tolerance`` of the goal or at the scenario's time limit; everything needed by the
 metrics (SPEC §7) is recorded in a :class:`Trajectory`.
 """
@@ -10,6 +11,7 @@ metrics (SPEC §7) is recorded in a :class:`Trajectory`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,7 +23,7 @@ from comet_opt.models.profiles import RobotProfile
 from comet_opt.models.unicycle import Unicycle
 
 from .crowd import build_crowd
-from .scenario import LinearCrowd, ReplayCrowd, Scenario, SocialForceCrowd
+from .scenario import Scenario
 
 __all__ = ["SimConfig", "Trajectory", "run_trial", "scenario_groups"]
 
@@ -64,7 +66,8 @@ class Trajectory:
     command : (T-1, 2)
         Commanded ``(v, w)``.
     admissible : (T-1,) bool
-        False where the planner found no admissible command.
+        The planner's own flag per step (informational: the metrics judge admissibility from
+        the trajectory, SPEC §7).
     mode : list of str
         The planner's mode per step.
     phi : (T-1,)
@@ -74,6 +77,8 @@ class Trajectory:
         NaN where a person is absent.
     groups : tuple of KnownGroup
         The scenario's groups (size >= 2) with their cohesion level.
+    robot : RobotProfile or None
+        The robot's limits and radius (the metrics' braking test needs them).
     """
 
     scenario: Scenario
@@ -96,6 +101,7 @@ class Trajectory:
     people_velocity: np.ndarray
     groups: tuple[KnownGroup, ...] = ()
     extras: dict = field(default_factory=dict)
+    robot: RobotProfile | None = None
 
     @property
     def reached(self) -> bool:
@@ -103,27 +109,16 @@ class Trajectory:
 
 
 def scenario_groups(scenario: Scenario) -> tuple[KnownGroup, ...]:
-    """The scenario's groups of two or more with their pre-assigned cohesion and level."""
-    c = scenario.crowd
-    out: list[KnownGroup] = []
-    if isinstance(c, LinearCrowd):
-        for g in range(c.centre.shape[0]):
-            ids = tuple(int(i) for i in c.ids[c.group == g])
-            if len(ids) >= 2:
-                coh = None if math.isnan(c.cohesion[g]) else float(c.cohesion[g])
-                out.append(KnownGroup(ids, coh, c.level[g]))
-    elif isinstance(c, SocialForceCrowd):
-        out = [KnownGroup(g, coh, lev)
-               for g, coh, lev in zip(c.groups, c.cohesion, c.level, strict=True)]
-    elif isinstance(c, ReplayCrowd):
-        out = [KnownGroup(g, None, None) for g in c.groups]
-    return tuple(out)
+    """The scenario's groups of two or more with their pre-assigned cohesion and level (each
+    crowd type knows its own: ``crowd.known_groups()``)."""
+    return scenario.crowd.known_groups()
 
 
 def _apply_limits(cmd: Command, v: float, w: float, limits: RobotProfile, dt: float
                   ) -> tuple[float, float]:
     """Accelerations ``(a, alpha)`` that move ``(v, w)`` towards the command within limits."""
-    vc = float(np.clip(cmd.v, 0.0, limits.max_v)) if math.isfinite(cmd.v) else 0.0
+    vc = float(np.clip(cmd.v, -limits.max_reverse, limits.max_v)) if math.isfinite(cmd.v) \
+        else 0.0
     wc = float(np.clip(cmd.omega, -limits.max_omega, limits.max_omega)) \
         if math.isfinite(cmd.omega) else 0.0
     a = float(np.clip((vc - v) / dt, -limits.max_accel, limits.max_accel))
@@ -132,16 +127,21 @@ def _apply_limits(cmd: Command, v: float, w: float, limits: RobotProfile, dt: fl
 
 
 def run_trial(scenario: Scenario, planner: Planner, limits: RobotProfile,
-              config: SimConfig | None = None, planner_name: str = "") -> Trajectory:
+              config: SimConfig | None = None, planner_name: str = "",
+              record: Callable[[int, Observation, Command, Planner], None] | None = None
+              ) -> Trajectory:
     """Run ``planner`` on ``scenario`` until the goal or the time limit.
 
     Observations carry the people within ``sensor_range`` (present ones only), the scenario's
-    groups and walls. The returned trajectory has one more sample than commands.
+    groups and walls. The returned trajectory has one more sample than commands. ``record``,
+    when given, is called after each planner step as ``record(step, observation, command,
+    planner)`` (a recording keeps what it needs, e.g. ``planner.scene``; the trajectory itself
+    carries nothing extra).
     """
     cfg = SimConfig() if config is None else config
     dt = cfg.dt
     model = Unicycle(dt, "exact")
-    crowd = build_crowd(scenario, dt, cfg.person_radius)
+    crowd = build_crowd(scenario, dt, cfg.person_radius, robot_radius=limits.radius)
     groups = scenario_groups(scenario)
     ids = np.asarray(crowd.ids, int)
     steps = int(math.ceil(scenario.time_limit / dt))
@@ -162,9 +162,11 @@ def run_trial(scenario: Scenario, planner: Planner, limits: RobotProfile,
         obs = Observation(k * dt, x[:2], float(x[2]), float(x[3]), float(x[4]), goal, people,
                           groups, scenario.walls, dt)
         cmd = planner.step(obs)
+        if record is not None:
+            record(k, obs, cmd, planner)
         a, alpha = _apply_limits(cmd, float(x[3]), float(x[4]), limits, dt)
         x = np.asarray(model.step(x, [a, alpha]), float)
-        x[3] = float(np.clip(x[3], 0.0, limits.max_v))
+        x[3] = float(np.clip(x[3], -limits.max_reverse, limits.max_v))
         x[4] = float(np.clip(x[4], -limits.max_omega, limits.max_omega))
         cmds.append((cmd.v, cmd.omega))
         adm.append(bool(cmd.admissible))
@@ -183,4 +185,4 @@ def run_trial(scenario: Scenario, planner: Planner, limits: RobotProfile,
         command=np.asarray(cmds, float).reshape(-1, 2), admissible=np.asarray(adm, bool),
         mode=modes, phi=np.asarray(phis, float),
         people_ids=ids, people_position=np.asarray(PP, float).reshape(T, N, 2),
-        people_velocity=np.asarray(PV, float).reshape(T, N, 2), groups=groups)
+        people_velocity=np.asarray(PV, float).reshape(T, N, 2), groups=groups, robot=limits)
