@@ -82,9 +82,6 @@ def main(argv: list[str] | None = None) -> int:
     except MemoryError:
         print(f"{name}: failed: out of memory", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(f"{name}: interrupted", file=sys.stderr)
-        return 130
     except Exception as exc:  # noqa: BLE001 - one line, never a traceback (module docstring)
         if debug:
             raise
