@@ -18,6 +18,7 @@ import importlib.util
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+from comet_opt.core.errors import UsageError
 from comet_opt.core.problem import (
     CometOptError,
     DeviationProblem,
@@ -34,7 +35,7 @@ __all__ = [
     "SolverNotFound", "Zone", "wrap_angle", "SolverInfo", "available_solvers", "solver_info",
     "registered_solvers", "solver_family",
     "solver_function", "solve_deviation", "register_solver", "unregister_solver",
-    "SOLVER_EXTRAS", "KINDS", "FAMILIES",
+    "SOLVER_EXTRAS", "KINDS", "FAMILIES", "SolverWorker", "solve_isolated",
 ]
 
 KINDS = ("exact", "program", "batched")
@@ -56,22 +57,25 @@ class SolverInfo(NamedTuple):
     description: str = ""
     family: str = "other"             # one of FAMILIES
     settings: tuple[tuple[str, Any], ...] = ()   # fixed keyword arguments of the function
+    native: bool = True               # runs native code: commands run it in a worker process
+    time_limit: bool = False          # accepts a ``time_limit`` setting (s, the whole solve)
 
 
 _QP = "half-space QP variant (target in the disk; qpsolvers backend {})"
 _STATIC: dict[str, SolverInfo] = {
     "exact": SolverInfo("comet_opt.solvers.exact", "solve", None, "exact", (),
-                        "closed form (SPEC §6)", "exact"),
+                        "closed form (SPEC §6)", "exact", native=False),
     "batched": SolverInfo("comet_opt.solvers.batched", "solve", None, "batched", (),
-                          "closed form, numpy-vectorised over problems", "batched"),
+                          "closed form, numpy-vectorised over problems", "batched",
+                          native=False),
     "torch-batched": SolverInfo("comet_opt.solvers.batched_torch", "solve", "torch", "batched",
                                 ("torch",), "closed form, torch-vectorised (GPU if present)",
                                 "batched"),
     "miqcp": SolverInfo("comet_opt.solvers.miqcp_scip", "solve", "global", "program",
-                        ("pyscipopt",), "global MIQCP (SCIP)", "global"),
+                        ("pyscipopt",), "global MIQCP (SCIP)", "global", time_limit=True),
     **{f"nlp-{b}": SolverInfo("comet_opt.solvers.nlp_casadi", f"solve_{b}", None, "program",
                               ("casadi",), f"dual separating-hyperplane NLP (casadi {b})",
-                              "nlp")
+                              "nlp", time_limit=True)
        for b in ("ipopt", "fatrop", "sqp")},
     "qp-osqp-direct": SolverInfo("comet_opt.solvers.qp_osqp_direct", "solve_osqp_direct", None,
                                  "program", ("osqp",),
@@ -110,14 +114,23 @@ def _table(with_qp: bool = True) -> dict[str, SolverInfo]:
 
 def register_solver(name: str, module: str, function: str = "solve", extra: str | None = None,
                     kind: str = "program", requires: tuple[str, ...] = (),
-                    description: str = "", family: str = "other") -> None:
-    """Register a deviation solver ``module.function`` under ``name``."""
+                    description: str = "", family: str = "other", native: bool = True,
+                    time_limit: bool = False) -> None:
+    """Register a deviation solver ``module.function`` under ``name``.
+
+    ``native`` (default True: unknown code is treated as unsafe) makes the commands run it in
+    a worker process (:mod:`comet_opt.solvers.isolation`); ``time_limit`` says that it takes
+    a ``time_limit`` setting (s) bounding the whole solve.
+    """
+    for field_name, value in (("name", name), ("module", module), ("function", function)):
+        if not isinstance(value, str) or not value:
+            raise UsageError(f"{field_name}: expected a non-empty string, got {value!r}")
     if kind not in KINDS:
-        raise ValueError(f"kind: must be one of {KINDS}, got {kind!r}")
+        raise UsageError(f"kind: must be one of {KINDS}, got {kind!r}")
     if family not in FAMILIES:
-        raise ValueError(f"family: must be one of {FAMILIES}, got {family!r}")
+        raise UsageError(f"family: must be one of {FAMILIES}, got {family!r}")
     _USER[name] = SolverInfo(module, function, extra, kind, tuple(requires), description,
-                             family)
+                             family, (), bool(native), bool(time_limit))
     _REMOVED.discard(name)
     _loaded.pop(name, None)
 
@@ -131,6 +144,9 @@ def unregister_solver(name: str) -> None:
 
 def solver_info(name: str) -> SolverInfo:
     """The registry entry of ``name`` (raises :class:`SolverNotFound`)."""
+    if not isinstance(name, str):
+        raise SolverNotFound(f"solver: expected a name, got {type(name).__name__}; available: "
+                             f"{', '.join(available_solvers())}")
     table = _table(with_qp=name.startswith("qp-"))
     try:
         return table[name]
@@ -172,9 +188,9 @@ def __getattr__(name: str):
 
 def solver_function(name: str) -> Callable[..., DeviationResult]:
     """The callable behind ``name`` (imports its module on first use)."""
+    info = solver_info(name)
     if name in _loaded:
         return _loaded[name]
-    info = solver_info(name)
     try:
         fn = getattr(importlib.import_module(info.module), info.function)
     except ImportError as exc:
@@ -189,5 +205,34 @@ def solver_function(name: str) -> Callable[..., DeviationResult]:
 
 def solve_deviation(problem: DeviationProblem, solver: str = "exact",
                     **settings) -> DeviationResult:
-    """Solve ``problem`` with the named solver."""
-    return solver_function(solver)(problem, **settings)
+    """Solve ``problem`` with the named solver, in this process.
+
+    :func:`comet_opt.solvers.isolation.solve_isolated` runs native solvers behind a crash
+    boundary with a time limit instead (what the commands do).
+    """
+    if not isinstance(problem, DeviationProblem):
+        raise ProblemError(f"problem: expected a DeviationProblem, got {type(problem).__name__}")
+    fn = solver_function(solver)
+    if settings:
+        _check_settings(solver, fn, settings)
+    return fn(problem, **settings)
+
+
+def _check_settings(name: str, fn: Callable[..., DeviationResult], settings: dict) -> None:
+    """Unknown settings of a solver without ``**settings`` are a :class:`ProblemError`."""
+    import inspect
+
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return                                   # the solver checks its own settings
+    known = [k for k, p in params.items() if p.kind is not inspect.Parameter.POSITIONAL_ONLY][1:]
+    for key in settings:
+        if key not in known:
+            raise ProblemError(f"{key}: not a setting of solver {name!r} (settings: "
+                               f"{', '.join(known) or 'none'})")
+
+
+from .isolation import SolverWorker, solve_isolated  # noqa: E402 - needs the registry above

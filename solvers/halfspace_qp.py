@@ -64,7 +64,7 @@ import qpsolvers
 from comet_opt.core.errors import SolverNotFound
 from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError
 
-from .programs import Stage, StageOutcome, run_stages, zone_violation
+from .programs import Stage, StageOutcome, run_stages, settings_of, zone_violation
 
 __all__ = ["BACKEND_OPTIONS", "qpsolvers_backend", "HalfspaceQpSettings", "ZoneOption", "StageQp",
            "QpAnswer", "QpsolversBackend", "solve", "stage_qp", "solve_stage", "polygon_feasible",
@@ -507,7 +507,7 @@ def solve(problem: DeviationProblem, *,
     per-stage QP backend from the settings (default :func:`qpsolvers_backend`; the direct osqp
     backend of :mod:`.qp_osqp_direct` passes its own).
     """
-    s = HalfspaceQpSettings(**settings)
+    s = settings_of(HalfspaceQpSettings, settings, "qp")
     factory = (qpsolvers_backend if backend_factory is None else backend_factory)(s)
     return run_stages(problem, f"qp-{s.backend}",
                       lambda st: solve_stage(problem, st, s, factory), on_circle=False,

@@ -33,8 +33,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -123,33 +121,32 @@ def save_testset(testset: TestSet, path: str | Path) -> Path:
 
     Written to a temporary file and renamed, so a reader never sees half a set.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(json.dumps({"testset": testset.name, "meta": testset.meta}) + "\n")
-        for case in testset.cases:
-            fh.write(json.dumps(case.to_json()) + "\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-    return path
+    from comet_opt.core.files import atomic_write, json_text
+
+    lines = [json_text({"testset": testset.name, "meta": testset.meta})]
+    lines += [json_text(case.to_json()) for case in testset.cases]
+    return atomic_write(path, "\n".join(lines) + "\n")
 
 
 def load_testset(path: str | Path) -> TestSet:
     """Read a test set written by :func:`save_testset`; errors name the line."""
-    from comet_opt.core.errors import UsageError
+    from comet_opt.core.errors import InputError, UsageError
+    from comet_opt.core.files import read_bounded
 
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise UsageError(f"{path}: cannot read ({exc.strerror})") from None
+        lines = read_bounded(path, 256 * 2**20).decode("utf-8").splitlines()
+    except InputError as exc:
+        raise UsageError(str(exc)) from None
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"{path}: not UTF-8 text (invalid byte at offset {exc.start})") from None
     if not lines:
         raise UsageError(f"{path}: empty test set file")
     try:
         head = json.loads(lines[0])
         name, meta = str(head["testset"]), dict(head.get("meta", {}))
-    except (json.JSONDecodeError, KeyError, TypeError):
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError,
+            RecursionError):
         raise UsageError(f"{path}:1: expected {{\"testset\": name, \"meta\": {{...}}}}") from None
     cases: list[Any] = []
     for i, line in enumerate(lines[1:], start=2):
@@ -166,8 +163,9 @@ def load_testset(path: str | Path) -> TestSet:
                 cases.append(MPCCase.from_json(data))
             else:
                 raise UsageError(f"{path}:{i}: kind: unknown {kind!r}")
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-            raise UsageError(f"{path}:{i}: {exc}") from None
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError,
+                RecursionError) as exc:
+            raise UsageError(f"{path}:{i}: {' '.join(str(exc).split())[:200]}") from None
     names = [c.name for c in cases]
     if len(set(names)) != len(names):
         raise UsageError(f"{path}: case names must be unique")

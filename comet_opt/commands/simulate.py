@@ -103,6 +103,18 @@ def _settings(args) -> dict:
     return s
 
 
+def check_arguments(args) -> None:
+    """Checks made before any work (issue 13): the seed and the folder that will hold
+    ``--out`` (created and probed for writing, so that an unwritable ``--out`` fails now, not
+    after the sweep; ``--out`` itself is written atomically by :class:`_Outputs`)."""
+    from comet_opt.core.files import check_output_dir
+
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    parent = Path(args.out).parent
+    check_output_dir(parent if str(parent) else Path("."), "--out")
+
+
 def _option_names(cls) -> set[str]:
     import dataclasses
 
@@ -205,6 +217,7 @@ def _prepare(args):
     from comet_opt.models.profiles import get_profile
     from comet_opt.planners import available_planners, planner_options
 
+    check_arguments(args)
     s = _settings(args)
     plugins = []
     for plugin in args.plugin:
