@@ -163,12 +163,15 @@ def _at_goal(world: World, tol: float = 0.4, goal=None) -> bool:
 
 
 def _assert_within_limits(cmds: np.ndarray) -> None:
+    """Speeds within the profile; accelerations too, except into an exact zero: a stop
+    (watchdog, e-stop, deadline) is the one change that is never limited (docs/ros.md)."""
     assert np.all(np.isfinite(cmds))
     v, w = cmds[:, 1], cmds[:, 2]
     assert v.min() >= 0.0 and v.max() <= PROFILE.max_v + 1e-9
     assert np.abs(w).max() <= PROFILE.max_omega + 1e-9
-    assert np.abs(np.diff(v)).max() <= PROFILE.max_accel / RATE + 1e-9
-    assert np.abs(np.diff(w)).max() <= PROFILE.max_alpha / RATE + 1e-9
+    limited = ~((v[1:] == 0.0) & (w[1:] == 0.0))
+    assert np.all(np.abs(np.diff(v))[limited] <= PROFILE.max_accel / RATE + 1e-9)
+    assert np.all(np.abs(np.diff(w))[limited] <= PROFILE.max_alpha / RATE + 1e-9)
 
 
 def _people_along(world: World) -> tuple[np.ndarray, np.ndarray]:
