@@ -158,9 +158,9 @@ def test_sizes_are_capped(capsys, tmp_path):
     code, out, err = cli(capsys, ["deviation", f])
     assert code == 0 and strict_json(out)["mode"] == "avoid", err
     person = SCENE["people"][1]
-    people = [dict(person, id=i) for i in range(5001)]
+    people = [dict(person, id=i) for i in range(10_001)]
     f = write(tmp_path, dict(SCENE, people=people))
-    assert_one_line_error(*cli(capsys, ["plan", f]), "people", "5000")
+    assert_one_line_error(*cli(capsys, ["plan", f]), "people", "10000")
 
 
 @pytest.mark.parametrize("doc,path,key,hint", [

@@ -69,7 +69,7 @@ class Limits:
     max_vertices: int = 10_000
     max_total_vertices: int = 100_000
     max_total_edges: int = 5_000
-    max_people: int = 5_000
+    max_people: int = 10_000
     max_cohesion: float = 1e6
     max_id: int = 2**63 - 1
 
