@@ -23,24 +23,29 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=[PACKAGE],
+    package_dir={"": "."},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", _files("launch/*.launch.py")),
         (f"share/{PACKAGE}/config", _files("config/*.yaml")),
+        (f"share/{PACKAGE}/rviz", _files("rviz/*.rviz")),
+        (f"share/{PACKAGE}/foxglove", _files("foxglove/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="comet-opt developers",
     maintainer_email="comet-opt@example.org",
-    description="ROS 2 Jazzy bridge for comet-opt: comet_planner node, fake TurtleBot and crowd",
+    description="ROS 2 Jazzy bridge for comet-opt: comet_planner node, fake TurtleBot and crowd, "
+                "crowd replay into the node",
     license="MIT",
-    tests_require=["pytest"],
+    extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
             f"comet_planner = {PACKAGE}.planner_node:main",
             f"fake_turtlebot = {PACKAGE}.fake_turtlebot:main",
             f"fake_crowd = {PACKAGE}.fake_crowd:main",
+            f"comet_replay = {PACKAGE}.replay:main",
         ],
     },
 )

@@ -28,7 +28,8 @@ from functools import cached_property
 import numpy as np
 import shapely
 
-from comet_opt.core.problem import DeviationProblem, DeviationResult, wrap_angle
+from comet_opt.core.params import real_number
+from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError, wrap_angle
 
 __all__ = ["solve", "solve_reference", "warm_up", "Certificate", "Verification", "verify",
            "blocked_mask", "inside_mask", "cut_angles", "merge_cuts", "PackedZones", "record",
@@ -711,6 +712,10 @@ def verify(problem: DeviationProblem, result: DeviationResult, tol: float = 1e-6
     of the answer's mode; ``free`` needs only its own, every other mode first shows that
     ``phi = 0`` is blocked, and ``fallback`` and ``infeasible`` that ``avoid`` has no answer.
     """
+    if not isinstance(problem, DeviationProblem) or not isinstance(result, DeviationResult):
+        raise ProblemError("problem, result: expected a DeviationProblem and a DeviationResult")
+    if not 0 < real_number(tol, "tol", ProblemError) < math.inf:      # tol <= 0 is refused
+        raise ProblemError(f"tol: must be a finite number > 0 (m), got {tol!r}")
     check = _Checks()
     ev = _Evidence.gather(problem, tol, probes)
     _check_certificate(ev, check)

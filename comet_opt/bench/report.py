@@ -12,7 +12,6 @@ import json
 import math
 import os
 import platform
-import tempfile
 from collections import Counter, defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,14 +22,29 @@ from typing import Any
 import numpy as np
 
 from comet_opt.bench.tolerances import PROFILES, family_of, get_profile
+from comet_opt.core.files import atomic_write
 
 from .metrics import SHIFT, performance_profile, time_stats
 
 __all__ = ["machine_info", "summarise", "write_report", "SolverSummary"]
 
-_PACKAGES = ("comet-opt", "numpy", "scipy", "shapely", "casadi", "osqp", "qpsolvers", "daqp",
-             "quadprog", "clarabel", "piqp", "proxsuite", "highspy", "PySCIPOpt", "torch",
-             "dask", "distributed")
+
+
+def _packages() -> list[str]:
+    """comet-opt and every dependency it declares (core and extras: the solver backends among
+    them), read from the installed distribution's metadata (one list: pyproject.toml)."""
+    import re
+
+    try:
+        reqs = metadata.requires("comet-opt") or []
+    except metadata.PackageNotFoundError:
+        reqs = []
+    names = ["comet-opt"]
+    for r in reqs:
+        m = re.match(r"[A-Za-z0-9_.\-]+", r)
+        if m and m.group(0) not in names:
+            names.append(m.group(0))
+    return names
 
 
 def machine_info() -> dict[str, Any]:
@@ -44,7 +58,7 @@ def machine_info() -> dict[str, Any]:
     except OSError:
         pass
     versions = {}
-    for p in _PACKAGES:
+    for p in _packages():
         try:
             versions[p] = metadata.version(p)
         except metadata.PackageNotFoundError:
@@ -344,11 +358,6 @@ def write_report(rows: Sequence[dict[str, str]], out_dir: str | Path,
     L += ["## Solver families", "",
           ", ".join(f"{s}: {family_of(s)}" for s in solvers), ""]
     text = "\n".join(L) + "\n"
-    fd, tmp = tempfile.mkstemp(dir=out, prefix="report", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    path = out / "report.md"
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-    (out / "machine.json").write_text(json.dumps(m, indent=1, default=str) + "\n")
+    path = atomic_write(out / "report.md", text)
+    atomic_write(out / "machine.json", json.dumps(m, indent=1, default=str) + "\n")
     return path

@@ -8,7 +8,7 @@ A :class:`DeviationProblem` holds the robot position ``c``, its velocity ``v_rob
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -23,7 +23,7 @@ from .types import wrap_angle
 __all__ = [
     "CometOptError", "ProblemError", "SolverError", "SolverNotFound",
     "Zone", "DeviationProblem", "DeviationResult", "MODES", "ZONE_KINDS", "wrap_angle",
-    "TOL_REL", "TOL_ULP", "local_tolerance", "zone_classes",
+    "TOL_REL", "TOL_ULP", "local_tolerance", "zone_classes", "inflation_polygon", "inflate",
 ]
 
 MODES = ("free", "avoid", "fallback", "infeasible")
@@ -155,16 +155,25 @@ class Zone:
         pts.setflags(write=False)
         object.__setattr__(self, "polygon", pts)
         hull = MultiPoint([tuple(p) for p in pts]).convex_hull
-        if isinstance(hull, Polygon) and hull.area > 0.0:
+        v = None
+        if isinstance(hull, Polygon):
             hull = shapely.geometry.polygon.orient(hull, sign=1.0)
             v = np.asarray(hull.exterior.coords, dtype=float)[:-1]
-            e = np.roll(v, -1, axis=0) - v
-            n = np.stack([e[:, 1], -e[:, 0]], axis=1)
-            n /= np.linalg.norm(n, axis=1, keepdims=True)
-            b = np.einsum("ij,ij->i", n, v)
-        else:
-            v = np.asarray(hull.coords if hull.geom_type != "Point" else [hull.coords[0]],
-                           dtype=float).reshape(-1, 2)
+            v = v[np.any(v != np.roll(v, -1, axis=0), axis=1)]     # no zero-length edges
+            if hull.area > 0.0 and len(v) >= 3:
+                e = np.roll(v, -1, axis=0) - v
+                n = np.stack([e[:, 1], -e[:, 0]], axis=1)
+                n /= np.hypot(n[:, 0], n[:, 1])[:, None]   # hypot: no underflow on tiny edges
+                b = np.einsum("ij,ij->i", n, v)
+            else:                   # collinear to the last bit: the segment of its extremes
+                d = np.linalg.norm(v[:, None] - v[None], axis=-1)
+                i, j = np.unravel_index(int(np.argmax(d)), d.shape)
+                v = v[[min(i, j), max(i, j)]] if d[i, j] > 0 else v[:1]
+                hull = None
+        if v is None or hull is None:
+            if v is None:
+                v = np.asarray(hull.coords if hull.geom_type != "Point" else [hull.coords[0]],
+                               dtype=float).reshape(-1, 2)
             n = np.zeros((0, 2))
             b = np.zeros(0)
         for arr in (v, n, b):
@@ -246,6 +255,10 @@ class DeviationProblem:
                 not math.isfinite(h) or h <= 0:
             raise ProblemError("horizon: must be a finite number > 0")
         object.__setattr__(self, "horizon", float(h))
+        if isinstance(self.zones, (str, bytes, dict, Zone)) or \
+                not isinstance(self.zones, Iterable):
+            raise ProblemError(f"zones: expected a sequence of Zone, got "
+                               f"{type(self.zones).__name__}")
         zones = tuple(self.zones)
         for k, z in enumerate(zones):
             if not isinstance(z, Zone):
@@ -418,3 +431,29 @@ class DeviationResult:
             "zone": None if self.zone is None else int(self.zone),
             "objective": None if self.objective is None else float(self.objective),
         }
+
+
+# -- inflation (SPEC §5) -----------------------------------------------------------------
+
+def inflation_polygon(params) -> np.ndarray:
+    """Regular ``m``-gon circumscribing the circle of radius ``inflation`` (SPEC §5).
+
+    ``params`` is any object with ``inflation`` (m) and ``inflation_sides``
+    (:class:`~comet_opt.core.params.CometParams`); the vertices lie at angles
+    ``(2k+1) pi / m`` in the world frame.
+    """
+    m = params.inflation_sides
+    R = params.inflation / math.cos(math.pi / m)
+    a = (2 * np.arange(m) + 1) * math.pi / m
+    return np.stack([R * np.cos(a), R * np.sin(a)], axis=1)
+
+
+def inflate(points: np.ndarray, params, cohesion: float | None = None,
+            kind: str = "", members: Sequence[int] = (),
+            velocity: np.ndarray | None = None) -> Zone:
+    """Minkowski sum of the convex hull of ``points`` with the inflation polygon, as a Zone
+    (``kind``, ``members`` and ``velocity`` as :class:`~comet_opt.core.problem.Zone`)."""
+    P = np.asarray(points, float).reshape(-1, 2)
+    if params.inflation > 0:
+        P = (P[:, None, :] + inflation_polygon(params)[None]).reshape(-1, 2)
+    return Zone(P, cohesion, kind, tuple(members), velocity)

@@ -23,7 +23,7 @@ from comet_opt.core.params import CometParams
 from .metrics import METRIC_COLUMNS, trial_metrics
 
 __all__ = ["EvalConfig", "TrialSpec", "sweep_specs", "run_trial_spec", "run_sweep",
-           "CSV_COLUMNS", "SIM_PARAMS"]
+           "CSV_COLUMNS", "SIM_PARAMS", "import_plugin", "recording_name"]
 
 #: CometParams used by the simulations **[choice, SPEC §4 allows other values with results]**:
 #: ``t_h = 3 s`` (with the TurtleBot 2's 0.7 m/s the circle ``p(phi)`` is 2.1 m; at 1 s it is
@@ -55,7 +55,11 @@ class EvalConfig:
     sequence : str
         Replay sequence.
     plugins : tuple of str
-        Modules imported in each worker before running (they register planners).
+        Modules or ``.py`` files (absolute paths) imported in each worker before running
+        (they register planners; :func:`import_plugin`).
+    record_dir : str or None
+        When set, each trial is also written as an MCAP recording into this directory, by the
+        worker that runs it (:mod:`comet_opt.evaluation.recording`; ``simulate --mcap-all``).
     """
 
     robot: str = "turtlebot2"
@@ -65,6 +69,7 @@ class EvalConfig:
     data_dir: str | None = None
     sequence: str = "eth"
     plugins: tuple[str, ...] = ()
+    record_dir: str | None = None
 
     def comet_params(self) -> CometParams:
         return CometParams.from_mapping(self.params)
@@ -93,11 +98,42 @@ def _limits(config: EvalConfig):
     return get_profile(config.robot)
 
 
-def _import_plugins(plugins: Iterable[str]) -> None:
+def import_plugin(plugin: str):
+    """Import a plug-in given as a module name (``my_pkg.planners``) or a file path
+    (``./my_planner.py``: no ``PYTHONPATH`` needed). A file is imported once per process
+    under a name derived from its absolute path, so worker processes (``--jobs``, Dask) that
+    import the same path register its planners exactly once."""
+    import hashlib
     import importlib
+    import importlib.util
+    import sys
+    from pathlib import Path
 
-    for mod in plugins:
-        importlib.import_module(mod)
+    path = Path(plugin)
+    if plugin.endswith(".py") or path.is_file():
+        path = path.resolve()
+        name = f"comet_opt_plugin_{path.stem}_{hashlib.sha1(str(path).encode()).hexdigest()[:8]}"
+        if name in sys.modules:
+            return sys.modules[name]
+        if not path.is_file():
+            raise ImportError(f"no such file: {path}")
+        spec = importlib.util.spec_from_file_location(name, path)
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot import {path}")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            sys.modules.pop(name, None)
+            raise
+        return module
+    return importlib.import_module(plugin)
+
+
+def _import_plugins(plugins: Iterable[str]) -> None:
+    for plugin in plugins:
+        import_plugin(plugin)
 
 
 def build_scenario(spec: TrialSpec, config: EvalConfig):
@@ -108,8 +144,14 @@ def build_scenario(spec: TrialSpec, config: EvalConfig):
                          config.data_dir, config.sequence)
 
 
-def simulate_spec(spec: TrialSpec, config: EvalConfig):
-    """Run one trial and return its :class:`~comet_opt.simulation.Trajectory`."""
+def recording_name(spec: TrialSpec) -> str:
+    """The file name of a trial's MCAP recording."""
+    return f"{spec.scenario}_{spec.peds}_{spec.planner}_{spec.seed}.mcap"
+
+
+def simulate_spec(spec: TrialSpec, config: EvalConfig, record=None):
+    """Run one trial and return its :class:`~comet_opt.simulation.Trajectory` (``record``: the
+    simulator's per-step hook, e.g. a :class:`~comet_opt.evaluation.recording.StepRecorder`)."""
     from comet_opt.planners import PlannerContext, make_planner
     from comet_opt.simulation.simulator import SimConfig, run_trial
 
@@ -119,7 +161,7 @@ def simulate_spec(spec: TrialSpec, config: EvalConfig):
                          options=dict(config.options.get(spec.planner, {})))
     planner = make_planner(spec.planner, ctx)
     return run_trial(build_scenario(spec, config), planner, limits, SimConfig(dt=config.dt),
-                     spec.planner)
+                     spec.planner, record=record)
 
 
 def run_trial_spec(spec: TrialSpec, config: EvalConfig) -> dict[str, Any]:
@@ -127,7 +169,14 @@ def run_trial_spec(spec: TrialSpec, config: EvalConfig) -> dict[str, Any]:
 
     The row holds no timing, so the same spec always gives the same row.
     """
-    tr = simulate_spec(spec, config)
+    recorder = None
+    if config.record_dir is not None:
+        from .recording import StepRecorder
+
+        recorder = StepRecorder()
+    tr = simulate_spec(spec, config, record=recorder)
+    if recorder is not None:
+        recorder.write(tr, os.path.join(config.record_dir, recording_name(spec)))
     row: dict[str, Any] = asdict(spec)
     row.update(trial_metrics(tr, config.comet_params().static_speed))
     row["crowd_people"] = int(tr.people_ids.size)      # replay: distinct people in the window

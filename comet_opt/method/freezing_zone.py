@@ -17,9 +17,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from comet_opt.core.params import CometParams
-from comet_opt.core.problem import Zone
-from comet_opt.core.types import Group, Person, RobotState
+from comet_opt.core.errors import InputError
+from comet_opt.core.params import CometParams, check_params
+from comet_opt.core.problem import Zone, inflate, inflation_polygon
+from comet_opt.core.types import Group, Person, RobotState, check_people, check_robot
 
 __all__ = ["to_robot_frame", "rotate_to_robot_frame", "freezing_rule", "in_sensing_box",
            "potentially_freezing_people", "group_is_potentially_freezing",
@@ -66,6 +67,7 @@ def freezing_rule(y: float, theta: float, speed: float, params: CometParams) -> 
 def potentially_freezing_people(robot: RobotState, people: Sequence[Person],
                                 params: CometParams) -> list[Person]:
     """People inside the sensing box who satisfy a freezing rule (Frozone)."""
+    robot, people, params = check_robot(robot), check_people(people), check_params(params)
     if not people:
         return []
     P = to_robot_frame(np.array([p.position for p in people]), robot)
@@ -103,31 +105,15 @@ def predict_people(people: Sequence[Person], t_h: float) -> np.ndarray:
     return np.array([p.position + p.velocity * t_h for p in people]).reshape(-1, 2)
 
 
-def inflation_polygon(params: CometParams) -> np.ndarray:
-    """Regular ``m``-gon circumscribing the circle of radius ``inflation`` (SPEC §5)."""
-    m = params.inflation_sides
-    R = params.inflation / math.cos(math.pi / m)
-    a = (2 * np.arange(m) + 1) * math.pi / m
-    return np.stack([R * np.cos(a), R * np.sin(a)], axis=1)
-
-
-def inflate(points: np.ndarray, params: CometParams, cohesion: float | None = None,
-            kind: str = "", members: Sequence[int] = (),
-            velocity: np.ndarray | None = None) -> Zone:
-    """Minkowski sum of the convex hull of ``points`` with the inflation polygon, as a Zone
-    (``kind``, ``members`` and ``velocity`` as :class:`~comet_opt.core.problem.Zone`)."""
-    P = np.asarray(points, float).reshape(-1, 2)
-    if params.inflation > 0:
-        P = (P[:, None, :] + inflation_polygon(params)[None]).reshape(-1, 2)
-    return Zone(P, cohesion, kind, tuple(members), velocity)
-
-
 def group_zone(group: Group, params: CometParams, cohesion: float | None = None) -> Zone:
     """Eq. 14: the inflated convex hull of the group's predicted member positions.
 
     A group (two or more members) with a cohesion is a ``group`` zone, anyone else an
     ``individual`` zone; the zone moves with the group's mean velocity ``v_avg`` (eq. 13).
     """
+    if not isinstance(group, Group):
+        raise InputError(f"group: expected a Group, got {type(group).__name__}")
+    params = check_params(params)
     kind = "group" if cohesion is not None else "individual"
     return inflate(predict_group(group, params.t_h), params, cohesion, kind, group.ids,
                    group.mean_velocity)
