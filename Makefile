@@ -7,7 +7,7 @@ LOG     := $(VENV)/install.log
 # Exact versions for these machines (Python 3.11, x86_64 Linux), used as pip constraints;
 # pyproject.toml keeps compatible ranges for library users. `make lock` regenerates it.
 LOCK    := requirements.lock
-EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml,mcap,ros-dev
+EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml,mcap,ros-dev,fast
 STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml ros_bridge/setup.py $(LOCK) 2>/dev/null | cksum | cut -d' ' -f1)
 comma   := ,
 
@@ -89,6 +89,9 @@ test: sysdeps $(STAMP)
 	$(MAKE) --no-print-directory lint-imports
 	@$(MAKE) --no-print-directory colcon
 	$(BIN)/python -m pytest -q -n 2 tests
+	# the exact and batched solvers again with numpy's AVX2 / AVX-512 kernels off (NOTES.md)
+	NPY_DISABLE_CPU_FEATURES="$$($(BIN)/python tests/simd.py)" $(BIN)/python -m pytest -q -n 2 \
+	  -m "not slow" tests/test_exact*.py tests/test_batched*.py tests/test_geometry*.py
 
 # Regenerate $(LOCK) from pyproject.toml for every extra above (uv resolves against the
 # package index; commit the result).

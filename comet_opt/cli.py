@@ -60,11 +60,26 @@ def _one_line(exc: BaseException, limit: int = 400) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
+#: Commands that never solve a deviation problem (no warm-up of the compiled solver).
+_NO_DEVIATION = frozenset({"solvers", "eval-groups"})
+
+
+def _warm_up(command: str) -> None:
+    """Load the compiled exact solver before the command runs, so that no solve on a control
+    path pays for it (issue 15; ``COMET_OPT_WARMUP=0`` skips it). Without numba, nothing."""
+    if command in _NO_DEVIATION or os.environ.get("COMET_OPT_WARMUP", "1") == "0":
+        return
+    from comet_opt.solvers.exact import warm_up
+
+    warm_up()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (2 for bad input, naming the field; 1 for a
     failure at run time)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _warm_up(args.command)
     name = f"comet-opt {args.command}"
     debug = os.environ.get("COMET_OPT_DEBUG", "") not in ("", "0")
     try:

@@ -421,6 +421,9 @@ def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
     import os
     import tempfile
 
+    from comet_opt.solvers.exact import warm_up
+
+    warm_up()              # children inherit the loaded compiled solver (no load per child)
     ctx = multiprocessing.get_context("fork")
     by_name = {c["name"]: c for c in chunk.cases}
     skip = set(chunk.skip)
@@ -440,7 +443,10 @@ def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
         how = ""
         try:
             while True:
-                if not parent.poll(hard_timeout):
+                # the limit is for a measurement (from its "start"); a child starting up (a fork
+                # of a large process under load can take a second) gets a generous allowance
+                if not parent.poll(hard_timeout if current is not None else
+                                   max(hard_timeout, 30.0)):
                     break                                   # the current measurement hangs
                 try:
                     msg = parent.recv()

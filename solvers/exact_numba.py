@@ -1,0 +1,669 @@
+"""The exact deviation solver compiled with numba (extra ``[fast]``): one problem or many.
+
+The same algorithm, certificate, tie-breaks and tolerances as the numpy reference
+:func:`comet_opt.solvers.exact.solve_reference` (SPEC §6), which it is tested against (same
+modes and zones, angles within 1e-12; ``benchmarks/bench_deviation.py --agreement N``):
+
+1. the local tolerance ``tol = TOL_REL r + TOL_ULP x`` and the goal direction (none when
+   ``|g - c| <= tol``);
+2. ``free`` when no zone blocks ``phi = 0``;
+3. the cuts: circle against every edge, plus (path mode) the directions of the vertices
+   inside the disk, in the reference's order (``+`` crossings, ``-`` crossings, vertices);
+4. ``avoid``: the candidates (goal direction and cuts) in order of their angular distance to
+   the goal; the first admissible one fixes the best distance, every candidate within the
+   angular tolerance of it is tested too, and the SPEC §6 ties (smaller ``|phi|``, then
+   ``phi > 0``, then nearest the goal, then lowest index) pick among them; exhaustive over the
+   candidates that can win, so the answer is the reference's;
+5. ``fallback``: the same search per candidate zone (ascending cohesion, ties lower index)
+   with "inside ``Z_m`` and blocked by no other zone";
+6. else ``infeasible``.
+
+Zones whose bounding box misses the robot's disk (grown by ``tol``) can block nothing and are
+skipped. Everything is decided in coordinates relative to the robot.
+
+:func:`solve_records` runs a batch of records (problems -> zones -> edges, no padding) in
+parallel over problems (``prange``; ``threads`` sets how many), releasing the GIL; the
+threading layer is a fork-safe one (tbb, else workqueue) unless ``NUMBA_THREADING_LAYER`` says
+otherwise, and parallel calls from several Python threads take turns. The first
+call in a process loads the machine code from numba's on-disk cache (compiling once when
+there is none); :func:`warm_up` does that ahead of the control path, and ``comet-opt`` calls
+it at start.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from comet_opt.core.problem import TOL_REL, TOL_ULP
+
+__all__ = ["cache_dir", "choose_cache_dir", "warm_up", "solve_record", "record_solver",
+           "solve_records", "pack_records", "tolerance_of", "max_threads", "FREE", "AVOID",
+           "FALLBACK", "INFEASIBLE"]
+
+FREE, AVOID, FALLBACK, INFEASIBLE = 0, 1, 2, 3
+_TWO_PI = 2.0 * math.pi
+_PI = math.pi
+
+
+def _writable(path: Path) -> bool:
+    """True when files can be created in ``path`` (created if missing)."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path):
+            pass
+        return True
+    except OSError:
+        return False
+
+
+def choose_cache_dir(module_dir: Path, environ=os.environ) -> str | None:
+    """Where numba should cache, or None when its own choice works.
+
+    Numba caches beside the module (``__pycache__``) or, when that is read-only (a system
+    site-packages, an installed wheel), in the user's cache directory. When neither is writable
+    and ``NUMBA_CACHE_DIR`` is unset, a per-user directory under the temporary directory is
+    returned, so that ``cache=True`` never fails.
+    """
+    if environ.get("NUMBA_CACHE_DIR"):
+        return environ["NUMBA_CACHE_DIR"]
+    if _writable(module_dir / "__pycache__"):
+        return None
+    home = environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    if _writable(Path(home) / "numba"):
+        return None
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    tmp = Path(tempfile.gettempdir()) / f"comet-opt-numba-{uid}"
+    tmp.mkdir(parents=True, exist_ok=True)
+    return str(tmp)
+
+
+def cache_dir() -> str | None:
+    """Settle numba's cache directory for this module (:func:`choose_cache_dir`), setting
+    ``NUMBA_CACHE_DIR`` when a fallback is needed; must run before numba loads the kernels."""
+    chosen = choose_cache_dir(Path(__file__).resolve().parent)
+    if chosen is not None and not os.environ.get("NUMBA_CACHE_DIR"):
+        from numba.core import config
+
+        config.CACHE_DIR = chosen
+        os.environ["NUMBA_CACHE_DIR"] = chosen
+    return chosen
+
+
+_CACHE_DIR = cache_dir()
+
+import numba  # noqa: E402  (after the cache directory is settled)
+from numba import njit, prange  # noqa: E402
+
+if not os.environ.get("NUMBA_THREADING_LAYER"):
+    # GNU OpenMP aborts a forked child that runs a parallel kernel after its parent did (the
+    # benchmark runner and process pools fork): take a fork-safe layer (tbb, else workqueue).
+    numba.config.THREADING_LAYER = "forksafe"
+
+_JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+
+@njit(**_JIT)
+def _wrap(x):
+    """(x + pi) mod 2 pi - pi, as the reference (result in [-pi, pi))."""
+    return (x + _PI) % _TWO_PI - _PI
+
+
+@njit(**_JIT)
+def _wrap_pi(x):
+    """Wrap to (-pi, pi] (SPEC §1)."""
+    w = (x + _PI) % _TWO_PI - _PI
+    return _PI if w == -_PI else w
+
+
+@njit(**_JIT)
+def _blocks(path, edges, e0, e1, bl, ux, uy, r, tol):
+    """The zone of edges ``e0:e1`` blocks direction ``u`` (exact.blocked_mask); ``bl[i]`` is
+    edge ``i``'s offset from the robot."""
+    if not path:
+        for i in range(e0, e1):
+            if r * (edges[i, 0] * ux + edges[i, 1] * uy) - bl[i] >= -tol:
+                return False
+        return True
+    lo = 0.0
+    hi = r
+    for i in range(e0, e1):
+        den = edges[i, 0] * ux + edges[i, 1] * uy
+        num = bl[i] - tol
+        if den > 0.0:
+            q = num / den
+            if q < hi:
+                hi = q
+        elif den < 0.0:
+            q = num / den
+            if q > lo:
+                lo = q
+        elif num <= 0.0:
+            return False
+        if not lo < hi:
+            return False
+    return lo < hi
+
+
+@njit(**_JIT)
+def _inside(edges, e0, e1, bl, ux, uy, r, tol):
+    """``c + r u`` lies in the closed zone of edges ``e0:e1`` (exact.inside_mask)."""
+    for i in range(e0, e1):
+        if r * (edges[i, 0] * ux + edges[i, 1] * uy) - bl[i] > tol:
+            return False
+    return True
+
+
+@njit(**_JIT)
+def _zone_blocks(path, edges, table, k, bl, ux, uy, r, tol):
+    e0 = int(table[k, 0])
+    return _blocks(path, edges, e0, e0 + int(table[k, 1]), bl, ux, uy, r, tol)
+
+
+@njit(**_JIT)
+def _first_blocker(path, edges, table, near, skip, hint, bl, ux, uy, r, tol):
+    """A zone row other than ``skip`` that blocks direction ``u`` (-1: none), trying row
+    ``hint`` (the last blocker found) first."""
+    if hint >= 0 and hint != skip and near[hint] and \
+            _zone_blocks(path, edges, table, hint, bl, ux, uy, r, tol):
+        return hint
+    for k in range(table.shape[0]):
+        if k == skip or k == hint or not near[k]:
+            continue
+        if _zone_blocks(path, edges, table, k, bl, ux, uy, r, tol):
+            return k
+    return -1
+
+
+# -- candidates in order of distance to the goal: a lazily popped binary heap ---------------
+@njit(**_JIT)
+def _sift(heap, i, n, dist):
+    while True:
+        c = 2 * i + 1
+        if c >= n:
+            return
+        if c + 1 < n and dist[heap[c + 1]] < dist[heap[c]]:
+            c += 1
+        if dist[heap[c]] < dist[heap[i]]:
+            heap[i], heap[c] = heap[c], heap[i]
+            i = c
+        else:
+            return
+
+
+@njit(**_JIT)
+def _nth(q, order, heap, st, dist):
+    """The ``q``-th nearest candidate (popping the heap as far as needed), or -1."""
+    while st[0] <= q:
+        if st[1] == 0:
+            return -1
+        order[st[0]] = heap[0]
+        st[0] += 1
+        st[1] -= 1
+        heap[0] = heap[st[1]]
+        _sift(heap, 0, st[1], dist)
+    return order[q]
+
+
+@njit(**_JIT)
+def _direction(t, heading, phis, ux, uy):
+    if math.isnan(ux[t]):
+        a = heading + phis[t]
+        ux[t] = math.cos(a)
+        uy[t] = math.sin(a)
+
+
+@njit(**_JIT)
+def _ties(ok, phis, dist, n_cand, best, atol):
+    """SPEC §6 ties among the admissible candidates within ``atol`` of the nearest (as
+    exact._pick): the smaller ``|phi|`` (within ``atol``), then ``phi > 0``, then the nearest
+    the goal, then the lowest index."""
+    mag_min = math.inf
+    for t in range(n_cand):
+        if ok[t]:
+            if dist[t] <= best + atol:
+                mag_min = min(mag_min, abs(_wrap_pi(phis[t])))
+            else:
+                ok[t] = False
+    any_pos = False
+    for t in range(n_cand):
+        if ok[t]:
+            w = _wrap_pi(phis[t])
+            if abs(w) <= mag_min + atol:
+                any_pos = any_pos or w > 0.0
+            else:
+                ok[t] = False
+    pick = -1
+    dbest = math.inf
+    for t in range(n_cand):
+        if ok[t] and (not any_pos or _wrap_pi(phis[t]) > 0.0) and dist[t] < dbest:
+            dbest = dist[t]
+            pick = t
+    return pick
+
+
+@njit(**_JIT)
+def _avoid(path, edges, table, near, bl, phis, dist, order, heap, st, ok, ux, uy, first,
+           n_cand, heading, r, tol, atol, has_goal):
+    """The best candidate no zone blocks, or -1. ``first[t]`` records a blocker of each
+    candidate tested (-1: none); ``phi = 0`` (and its copy without a goal direction) is known
+    to be blocked."""
+    best = math.inf
+    hints = np.full(2, -1, dtype=np.int64)      # last blocker on either side of the goal
+    phi_g = phis[1]
+    q = 0
+    while True:
+        t = _nth(q, order, heap, st, dist)
+        q += 1
+        if t < 0 or dist[t] > best + atol:
+            break
+        if t == 0 or (t == 1 and not has_goal):
+            continue
+        _direction(t, heading, phis, ux, uy)
+        side = 1 if _wrap(phis[t] - phi_g) > 0.0 else 0
+        k = _first_blocker(path, edges, table, near, -1, hints[side], bl, ux[t], uy[t], r,
+                           tol)
+        first[t] = k
+        if k >= 0:
+            hints[side] = k
+            continue
+        ok[t] = True
+        if best == math.inf:
+            best = dist[t]
+    if best == math.inf:
+        return -1
+    return _ties(ok, phis, dist, n_cand, best, atol)
+
+
+@njit(**_JIT)
+def _fallback(path, edges, table, near, bl, phis, dist, order, ok, ux, uy, first,
+              n_cand, heading, r, tol, atol, m):
+    """The best candidate inside zone row ``m`` and blocked by no other zone, or -1.
+    ``first[t]`` is a blocker the avoid stage found (-2: not tested): one other than ``m``
+    settles it; else the other zones are tested (only for candidates inside ``m``)."""
+    for t in range(n_cand):
+        ok[t] = False
+    if not near[m]:
+        return -1
+    e0 = int(table[m, 0])
+    e1 = e0 + int(table[m, 1])
+    best = math.inf
+    hint = -1
+    for q in range(n_cand):
+        t = order[q]
+        if dist[t] > best + atol:
+            break
+        if first[t] >= 0 and first[t] != m:
+            continue
+        _direction(t, heading, phis, ux, uy)
+        if not _inside(edges, e0, e1, bl, ux[t], uy[t], r, tol):
+            continue
+        k = _first_blocker(path, edges, table, near, m, hint, bl, ux[t], uy[t], r, tol)
+        if k >= 0:
+            hint = k
+            continue
+        ok[t] = True
+        if best == math.inf:
+            best = dist[t]
+    if best == math.inf:
+        return -1
+    return _ties(ok, phis, dist, n_cand, best, atol)
+
+
+@njit(**_JIT)
+def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok,
+                near, cand, st):
+    """One problem: ``head`` the record's first fields, ``table`` its zone rows, ``edges`` its
+    edge rows (views of the record); the rest is scratch (:func:`_scratch`), at least as long
+    as this problem needs.
+
+    Returns ``(mode, phi, zone row or -1, n_cuts, tolerance)``; ``cuts[:n_cuts]`` holds the
+    raw cut deviations afterwards (none in mode free).
+    """
+    cx, cy, vx, vy, gx, gy, h, cap = head[0], head[1], head[2], head[3], head[4], head[5], \
+        head[6], head[7]
+    path = head[8] != 0.0
+    nk = table.shape[0]
+    ne = edges.shape[0]
+    r = math.hypot(vx, vy) * h
+    heading = math.atan2(vy, vx)
+    # 1. the local tolerance, which zones can meet the disk at all, the offsets from c
+    x = max(abs(cx), abs(cy)) + r
+    for k in range(nk):
+        e0 = int(table[k, 0])
+        xlo = math.inf
+        xhi = -math.inf
+        ylo = math.inf
+        yhi = -math.inf
+        amax = 0.0
+        for i in range(e0, e0 + int(table[k, 1])):
+            px = edges[i, 2]
+            py = edges[i, 3]
+            xlo = min(xlo, px)
+            xhi = max(xhi, px)
+            ylo = min(ylo, py)
+            yhi = max(yhi, py)
+            amax = max(amax, abs(px), abs(py))
+            bl[i] = edges[i, 0] * (px - cx) + edges[i, 1] * (py - cy)
+        if xlo <= cx + r and xhi >= cx - r and ylo <= cy + r and yhi >= cy - r:
+            x = max(x, amax)
+        # a zone off the disk grown by r (> tol) blocks nothing and holds no target
+        near[k] = xlo <= cx + 2.0 * r and xhi >= cx - 2.0 * r and \
+            ylo <= cy + 2.0 * r and yhi >= cy - 2.0 * r
+    tol = TOL_REL * r + TOL_ULP * x
+    if not tol < r:
+        for k in range(nk):
+            near[k] = True
+    atol = tol / r
+    dx = gx - cx
+    dy = gy - cy
+    has_goal = math.hypot(dx, dy) > tol
+    phi_g = _wrap_pi(math.atan2(dy, dx) - heading) if has_goal else 0.0
+    # 2. free
+    if _first_blocker(path, edges, table, near, -1, -1, bl, math.cos(heading),
+                      math.sin(heading), r, tol) < 0:
+        return FREE, 0.0, -1, 0, tol
+    # 3. cuts, in the reference's order: + crossings, - crossings, vertex directions
+    n_p = 0
+    n_m = 0
+    n_v = 0
+    off = heading - _PI
+    lim = 1.0 + tol / r
+    r2 = (r + tol) * (r + tol)
+    for k in range(nk):
+        if not near[k]:
+            continue
+        e0 = int(table[k, 0])
+        for i in range(e0, e0 + int(table[k, 1])):
+            rx = edges[i, 2] - cx
+            ry = edges[i, 3] - cy
+            if path:
+                d2 = rx * rx + ry * ry
+                if d2 <= r2 and d2 > tol * tol:
+                    cuts[2 * ne + n_v] = (math.atan2(ry, rx) - off) % _TWO_PI - _PI
+                    n_v += 1
+            s = bl[i] / r
+            if not abs(s) <= lim:
+                continue
+            nx = edges[i, 0]
+            ny = edges[i, 1]
+            w = r * math.sqrt(max(1.0 - s * s, 0.0))
+            tc = ny * rx - nx * ry
+            L = math.hypot(edges[i, 4] - edges[i, 2], edges[i, 5] - edges[i, 3])
+            tp = tc + w
+            tn = tc - w
+            okp = tp >= -tol and tp <= L + tol
+            okn = tn >= -tol and tn <= L + tol
+            if okp or okn:
+                ac = math.acos(min(max(s, -1.0), 1.0))
+                beta = math.atan2(ny, nx)
+                if okp:
+                    cuts[n_p] = (beta + ac - off) % _TWO_PI - _PI
+                    n_p += 1
+                if okn:
+                    cuts[ne + n_m] = (beta - ac - off) % _TWO_PI - _PI
+                    n_m += 1
+    for j in range(n_m):
+        cuts[n_p + j] = cuts[ne + j]
+    for j in range(n_v):
+        cuts[n_p + n_m + j] = cuts[2 * ne + j]
+    n = n_p + n_m + n_v
+    # 4. avoid: candidates 0, the goal direction, the cuts, nearest the goal first
+    n_cand = n + 2
+    phis[0] = 0.0
+    phis[1] = phi_g
+    for j in range(n):
+        phis[j + 2] = cuts[j]
+    for t in range(n_cand):
+        dist[t] = abs(_wrap(phis[t] - phi_g)) if has_goal else 0.0
+        heap[t] = t
+        ux[t] = math.nan
+        first[t] = -2
+        ok[t] = False
+    for i in range(n_cand // 2 - 1, -1, -1):
+        _sift(heap, i, n_cand, dist)
+    st[0] = 0
+    st[1] = n_cand
+    # path mode: a zone holding the robot (deeper than tol) blocks every direction
+    holder = -1
+    if path:
+        for k in range(nk):
+            e0 = int(table[k, 0])
+            held = True
+            for i in range(e0, e0 + int(table[k, 1])):
+                if not bl[i] - tol > 0.0:
+                    held = False
+                    break
+            if held:
+                holder = k
+                break
+    if holder >= 0:
+        for t in range(n_cand):
+            first[t] = holder
+        _nth(n_cand - 1, order, heap, st, dist)
+        best = -1
+    else:
+        best = _avoid(path, edges, table, near, bl, phis, dist, order, heap, st, ok, ux, uy,
+                      first, n_cand, heading, r, tol, atol, has_goal)
+    if best >= 0:
+        return AVOID, phis[best], -1, n, tol
+    # 5. fallback: group zones under the cap, ascending cohesion, ties lower index
+    nc = 0
+    for k in range(nk):
+        coh = table[k, 2]
+        if not math.isnan(coh) and coh <= cap:
+            cand[nc] = k
+            key[nc] = coh
+            nc += 1
+    if nc:
+        _nth(n_cand - 1, order, heap, st, dist)                 # the full order
+        srt = np.argsort(key[:nc], kind="mergesort")
+        for j in range(nc):
+            m = cand[srt[j]]
+            best = _fallback(path, edges, table, near, bl, phis, dist, order, ok, ux,
+                             uy, first, n_cand, heading, r, tol, atol, m)
+            if best >= 0:
+                return FALLBACK, phis[best], m, n, tol
+    return INFEASIBLE, math.nan, -1, n, tol
+
+
+@njit(**_JIT)
+def _scratch(K, E):
+    """Scratch for problems of up to ``K`` zones and ``E`` edges (:func:`_solve_core`)."""
+    nt = 3 * E + 2
+    return (np.empty(3 * E), np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt),
+            np.empty(E), np.empty(K), np.empty(nt, np.int64), np.empty(nt, np.int64),
+            np.empty(nt, np.int64), np.empty(nt, np.int64), np.empty(K, np.int64),
+            np.empty(K, np.int64), np.empty(2, np.int64))
+
+
+@njit(**_JIT)
+def _views(rec):
+    """``(head, table, edges)`` views of a record (exact.RECORD_HEAD)."""
+    K = int(rec[9])
+    E = int(rec[10])
+    t0 = 11 + 4 * K
+    return rec[:11], rec[11:t0].reshape((K, 4)), rec[t0:t0 + 6 * E].reshape((E, 6))
+
+
+@njit(**_JIT)
+def _finish(head, table, mode, phi, row):
+    """``(phi, zone index, target x, target y, objective)`` of a core answer."""
+    if mode == INFEASIBLE:
+        return math.nan, -1, math.nan, math.nan, math.nan
+    if phi <= -_PI:
+        phi = _PI
+    zone = int(table[row, 3]) if row >= 0 else -1
+    r = math.hypot(head[2], head[3]) * head[6]
+    a = math.atan2(head[3], head[2]) + phi
+    tx = head[0] + r * math.cos(a)
+    ty = head[1] + r * math.sin(a)
+    return phi, zone, tx, ty, math.hypot(tx - head[4], ty - head[5])
+
+
+@njit(**_JIT)
+def _solve_record(rec, cuts):
+    head, table, edges = _views(rec)
+    nk = table.shape[0]
+    ne = edges.shape[0]
+    nt = 3 * ne + 2
+    mode, phi, row, n, tol = _solve_core(
+        head, table, edges, cuts, np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt),
+        np.empty(ne), np.empty(nk), np.empty(nt, np.int64), np.empty(nt, np.int64),
+        np.empty(nt, np.int64), np.empty(nt, np.int64), np.empty(nk, np.int64),
+        np.empty(nk, np.int64), np.empty(2, np.int64))
+    phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row)
+    return mode, phi, zone, n, tx, ty, obj, tol
+
+
+@njit(**_JIT)
+def solve_record(rec, cuts):
+    """One problem's record (:func:`comet_opt.solvers.exact.record`): ``(mode code, phi, zone
+    index or -1, n_cuts, target x, target y, objective)``; ``cuts[:n_cuts]`` receives the raw
+    cut deviations (``cuts`` needs ``3 E`` entries)."""
+    mode, phi, zone, n, tx, ty, obj, _ = _solve_record(rec, cuts)
+    return mode, phi, zone, n, tx, ty, obj
+
+
+def record_solver(rec: np.ndarray, cuts: np.ndarray):
+    """:func:`solve_record` for arguments typed like ``rec`` and ``cuts``, as the compiled entry
+    point itself when numba exposes it (it skips the per-call type dispatch, about a third of a
+    microsecond; the caller guarantees the types: read-only C-contiguous float64 records and
+    writable float64 cut buffers), else the dispatcher."""
+    solve_record(rec, cuts)
+    try:
+        sig = (numba.typeof(rec), numba.typeof(cuts))
+        for key, res in solve_record.overloads.items():
+            if tuple(key) == sig:
+                return res.entry_point
+    except (AttributeError, TypeError):              # another numba: keep the dispatcher
+        pass
+    return solve_record
+
+
+def tolerance_of(rec: np.ndarray) -> float:
+    """The tolerance the kernel decides one record with (tests compare it with
+    :attr:`~comet_opt.core.problem.DeviationProblem.tolerance`)."""
+    return float(_solve_record(rec, np.empty(3 * int(rec[10])))[7])
+
+
+@njit(**_JIT)
+def _solve_range(buf, offsets, b0, b1, mode, phi, zone, objective):
+    """Records ``b0 <= b < b1`` on the calling thread, with one set of scratch arrays."""
+    K = 0
+    E = 0
+    for b in range(b0, b1):
+        K = max(K, int(buf[offsets[b] + 9]))
+        E = max(E, int(buf[offsets[b] + 10]))
+    (cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok, near, cand,
+     st) = _scratch(K, E)
+    for b in range(b0, b1):
+        head, table, edges = _views(buf[offsets[b]:offsets[b + 1]])
+        md, ph, row, _, _ = _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key,
+                                        order, heap, first, ok, near, cand, st)
+        ph, zn, _, _, obj = _finish(head, table, md, ph, row)
+        mode[b] = md
+        phi[b] = ph
+        zone[b] = zn
+        objective[b] = obj
+
+
+@njit(parallel=True, **_JIT)
+def _solve_records(buf, offsets, chunks, mode, phi, zone, objective):
+    """Every record ``buf[offsets[b]:offsets[b + 1]]``, in parallel over chunks of
+    problems (``chunks[j]:chunks[j + 1]``)."""
+    for j in prange(chunks.shape[0] - 1):
+        _solve_range(buf, offsets, chunks[j], chunks[j + 1], mode, phi, zone, objective)
+
+
+@njit(**_JIT)
+def pack_records(head, zone_ptr, rows, edge_ptr, edges, offsets, buf):
+    """Write records into ``buf`` (at ``offsets``) from per-problem ``head`` rows ``(B, 11)``,
+    zone rows ``(K, 4)`` and edge rows ``(E, 6)``, problem ``b`` owning zones
+    ``zone_ptr[b]:zone_ptr[b + 1]`` and edges ``edge_ptr[b]:edge_ptr[b + 1]``
+    (:meth:`comet_opt.solvers.batched.FlatBatch.from_arrays`)."""
+    for b in range(head.shape[0]):
+        o = offsets[b]
+        for j in range(11):
+            buf[o + j] = head[b, j]
+        o += 11
+        for k in range(zone_ptr[b], zone_ptr[b + 1]):
+            for j in range(4):
+                buf[o + j] = rows[k, j]
+            o += 4
+        for i in range(edge_ptr[b], edge_ptr[b + 1]):
+            for j in range(6):
+                buf[o + j] = edges[i, j]
+            o += 6
+
+
+#: Batches smaller than this run on the calling thread (no thread pool start-up).
+PARALLEL_MIN = 256
+_PARALLEL_LOCK = threading.Lock()
+
+
+def solve_records(buf: np.ndarray, offsets: np.ndarray, threads: int | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Records concatenated in ``buf``, record ``b`` at ``offsets[b]:offsets[b + 1]``:
+    ``(mode, phi, zone, objective)`` arrays (``zone``: problem zone index, -1 unless fallback;
+    ``phi`` and ``objective`` nan when infeasible). ``threads`` (default: numba's, one per
+    core) sets the parallelism; the GIL is released while the kernel runs."""
+    B = offsets.shape[0] - 1
+    mode = np.empty(B, dtype=np.int64)
+    phi = np.empty(B)
+    zone = np.empty(B, dtype=np.int64)
+    obj = np.empty(B)
+    if B <= 0:
+        return mode, phi, zone, obj
+    n = max_threads() if threads is None else max(1, min(int(threads), max_threads()))
+    if n == 1 or B < PARALLEL_MIN:
+        _solve_range(buf, offsets, 0, B, mode, phi, zone, obj)
+        return mode, phi, zone, obj
+    # chunks of about equal work (record sizes), several per thread for balance
+    work = np.cumsum(np.diff(offsets))
+    cuts = np.searchsorted(work, np.linspace(0, work[-1], 8 * n + 1)[1:-1])
+    chunks = np.unique(np.concatenate([[0], cuts, [B]])).astype(np.int64)
+    with _PARALLEL_LOCK:                       # the fork-safe layer is not thread-safe
+        prev = numba.get_num_threads()
+        numba.set_num_threads(n)
+        try:
+            _solve_records(buf, offsets, chunks, mode, phi, zone, obj)
+        finally:
+            numba.set_num_threads(prev)
+    return mode, phi, zone, obj
+
+
+def max_threads() -> int:
+    """How many threads :func:`solve_records` may use (numba's ``NUMBA_NUM_THREADS``)."""
+    return int(numba.config.NUMBA_NUM_THREADS)
+
+
+def warm_up() -> float:
+    """Load (or, the first time on a machine, compile) the kernels of the control path (one
+    problem, batches on the calling thread, packing); returns seconds taken."""
+    import time
+
+    t0 = time.perf_counter()
+    edges = np.array([[1.0, 0.0, 4.5, -2.0, 4.5, 2.0], [0.0, 1.0, 4.5, 2.0, 0.5, 2.0],
+                      [-1.0, 0.0, 0.5, 2.0, 0.5, -2.0], [0.0, -1.0, 0.5, -2.0, 4.5, -2.0]])
+    head = [0.0, 0.0, 1.0, 0.0, 8.0, 0.5, 2.0, math.inf, 0.0, 1.0, 4.0]
+    rec = np.concatenate([head, [0.0, 4.0, 1.0, 0.0], edges.ravel()])
+    rec.setflags(write=False)                    # records are read-only (exact.record)
+    solve_record(rec, np.empty(12))
+    path = rec.copy()
+    path[8] = 1.0
+    buf = np.concatenate([rec, path])
+    offsets = np.array([0, rec.size, 2 * rec.size])
+    out = (np.empty(2, np.int64), np.empty(2), np.empty(2, np.int64), np.empty(2))
+    _solve_range(buf, offsets, 0, 2, *out)
+    # the parallel kernel loads on the first batch that uses threads: loading it starts the
+    # threading layer's workers, and a process with threads pays for them in every malloc
+    packed = np.empty(rec.size)
+    pack_records(np.array([rec[:11]]), np.array([0, 1]), np.array([rec[11:15]]),
+                 np.array([0, 4]), edges, np.array([0, rec.size]), packed)
+    return time.perf_counter() - t0
