@@ -4,7 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from comet_opt.simulation.scenario import LinearCrowd, Scenario
 from comet_opt.solvers import DeviationProblem, Zone
+
+
+def standing_group(dy: float = 0.0, vx: float = 0.0) -> Scenario:
+    """The ROS bridge's ``high_cohesion`` scene: three people 0.5 m apart near the straight
+    line from (0, 0) to the goal (7, 0) (``dy`` shifts them sideways), standing or walking
+    head-on at ``vx``; no walls."""
+    P = np.array([[4.0, -0.35 + dy], [4.0, 0.45 + dy], [4.4, 0.05 + dy]])
+    crowd = LinearCrowd(np.arange(1, 4), np.zeros(3, int), P - P.mean(0), P.mean(0)[None],
+                        np.array([[vx, 0.0]]), np.array([5.5]), ("high",), (-1e3, 1e3),
+                        (-50.0, 50.0), True)
+    return Scenario("standing", 0, 3, [0.0, 0.0], [7.0, 0.0], 0.0, np.zeros((0, 2, 2)), 40.0,
+                    crowd)
 
 
 def random_zone(rng: np.random.Generator, center_scale: float = 3.0, cohesion=None) -> Zone:

@@ -83,12 +83,29 @@ def test_dwa_steers_around_a_person_ahead_and_relaxed_ids_drop_the_margin():
     assert cmd.admissible and info["admissible"] == info["candidates"]
     assert info["conflict_free"] < info["candidates"]
     assert abs(cmd.omega) > 0.1                               # turns away rather than straight
-    # two people leaving a 1.3 m gap straight ahead: contact fits, the 0.25 m margin does not
+    # two people standing with a 1.3 m gap straight ahead: contact fits, the 0.25 m social
+    # margin does not, unless they are relaxed (CoMet's fallback group)
     a, b = Person(1, [1.6, 0.65], [0, 0]), Person(2, [1.6, -0.65], [0, 0])
-    cfg = DWAConfig(obstacle_cost_gain=0.0)
+    cfg = DWAConfig(clearance_cost_gain=0.0)
     _, strict = dwa_control(_obs([a, b]), LIMITS, cfg, 0.3)
     _, relaxed = dwa_control(_obs([a, b]), LIMITS, cfg, 0.3, relaxed_ids=frozenset({1, 2}))
     assert relaxed["conflict_free"] > strict["conflict_free"]
+
+
+def test_dwa_horizon_covers_braking_plus_reaction_and_sees_a_walker_coming():
+    cfg = DWAConfig()
+    assert cfg.horizon(LIMITS) == pytest.approx(0.7 / 0.3 + cfg.reaction_time)   # 3.83 s
+    for profile in ("turtlebot3_burger", "turtlebot4"):
+        lim = get_profile(profile)
+        assert cfg.horizon(lim) >= max(cfg.min_predict_time, lim.max_v / lim.max_accel)
+    assert cfg.rollout_times(LIMITS)[-1] >= cfg.horizon(LIMITS) - 1e-9
+    # a walker 4.5 m ahead closing at 1.2 + 0.5 m/s meets the robot after ~2.4 s: beyond the
+    # former 2 s rollout, inside this one, so straight on is no longer conflict-free
+    walker = Person(1, [4.5, 0.0], [-1.2, 0.0])
+    _, info = dwa_control(_obs([walker]), LIMITS, cfg, 0.3)
+    _, short = dwa_control(_obs([walker]), LIMITS, DWAConfig(predict_time=2.0), 0.3)
+    assert short["conflict_free"] == short["candidates"]
+    assert info["conflict_free"] < info["candidates"]
 
 
 def test_admissible_means_the_robot_can_brake_before_contact():
@@ -99,7 +116,7 @@ def test_admissible_means_the_robot_can_brake_before_contact():
     assert ok.tolist() == [True, True, True, False] and need[2] <= 0.6 < need[3]
     # a body 1.2 m ahead (gap 0.72 m): braking distances decide, the person's motion does not
     walker = Person(1, [1.2, 0.0], [-1.0, 0.0])
-    times = DWAConfig().times
+    times = DWAConfig(predict_time=2.0).times
     X, Y, _ = predict_trajectories(0.0, 0.0, 0.0, V, np.zeros(4), times)
     gaps = np.hypot(X - 1.2, Y) - (LIMITS.radius + 0.3)
     free = calc_free_distance(V, times, gaps)
@@ -108,7 +125,7 @@ def test_admissible_means_the_robot_can_brake_before_contact():
     assert free[0] == free[1] == np.inf
     np.testing.assert_allclose(free[2:], [0.7, 0.7])
     # so standing still in front of a walker is admissible, but it is not conflict-free
-    cmd, info = dwa_control(_obs([walker], v=0.0), LIMITS, DWAConfig(), 0.3)
+    cmd, info = dwa_control(_obs([walker], v=0.0), LIMITS, DWAConfig(predict_time=2.0), 0.3)
     assert cmd.admissible and info["admissible"] == info["candidates"]
     assert info["conflict_free"] < info["candidates"]
     assert window_admissible(_obs([walker], v=0.0), LIMITS)

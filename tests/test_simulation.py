@@ -8,12 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scenes import standing_group
 
 from comet_opt.core.params import CometParams
 from comet_opt.datasets import read_obsmat
 from comet_opt.evaluation.metrics import trial_metrics
 from comet_opt.evaluation.trials import SIM_PARAMS
-from comet_opt.models.profiles import get_profile
+from comet_opt.models.profiles import PROFILES, get_profile
 from comet_opt.planners import BUILTIN_PLANNERS, PlannerContext, make_planner
 from comet_opt.simulation import (
     corridor,
@@ -174,31 +175,23 @@ def test_reactive_pedestrians_see_the_robot(tmp_path, monkeypatch):
     assert not (tmp_path / "file.log").exists()
 
 
-def _standing_group(dy: float, vx: float = 0.0):
-    """The ROS bridge's ``high_cohesion`` scene: three people 0.5 m apart near the straight
-    line to the goal (``dy`` shifts them sideways), standing or walking head-on at ``vx``."""
-    from comet_opt.simulation.scenario import LinearCrowd, Scenario
-
-    P = np.array([[4.0, -0.35 + dy], [4.0, 0.45 + dy], [4.4, 0.05 + dy]])
-    crowd = LinearCrowd(np.arange(1, 4), np.zeros(3, int), P - P.mean(0), P.mean(0)[None],
-                        np.array([[vx, 0.0]]), np.array([5.5]), ("high",), (-1e3, 1e3),
-                        (-50.0, 50.0), True)
-    return Scenario("standing", 0, 3, [0.0, 0.0], [7.0, 0.0], 0.0, np.zeros((0, 2, 2)), 40.0,
-                    crowd)
-
-
-@pytest.mark.parametrize("planner", ["dwa", "dwa-frozone", "dwa-comet"])
+@pytest.mark.parametrize("profile", sorted(PROFILES))
+@pytest.mark.parametrize("planner", ["dwa", "dwa-frozone", "dwa-comet", "ttc", "ttc-frozone",
+                                     "ttc-comet"])
 @pytest.mark.parametrize("dy", [0.0, 0.2, -0.3])
-def test_no_stall_in_front_of_a_standing_group_with_the_spec_defaults(planner, dy):
+def test_no_stall_in_front_of_a_standing_group_with_the_spec_defaults(planner, dy, profile):
     # The ROS helper's bug: with SPEC's default constants (t_h 1 s, endpoint, inflation 0.5,
     # sensing_x_min 0.5) dwa-comet stopped 0.3 m short of the group's margin and stayed there
-    # (plain DWA too: its goal term was a heading only and every predicted margin violation
-    # was inadmissible). It must now go round the group to the goal without freezing.
-    options = {} if planner == "dwa" else {"grouping": "perceived",
-                                           "max_deviation": math.pi / 2}
-    ctx = PlannerContext(LIMITS, 0.2, CometParams(), options=options)
-    tr = run_trial(_standing_group(dy), make_planner(planner, ctx), LIMITS)
+    # (plain DWA too). With the straight-line distance as its progress term DWA still stopped
+    # at the social margin on the TurtleBot 3/4 profiles (and on the TurtleBot 2 in front of
+    # the group, dy = 0): standing still and turning aside scored the same. The navigation
+    # function round the standing people makes stepping aside progress.
+    robot = PROFILES[profile]
+    options = {} if planner in ("dwa", "ttc") else {"grouping": "perceived",
+                                                    "max_deviation": math.pi / 2}
+    ctx = PlannerContext(robot, 0.2, CometParams(), options=options)
+    tr = run_trial(standing_group(dy), make_planner(planner, ctx), robot)
     m = trial_metrics(tr)
     assert m["success"] and not m["frozen"] and not m["collision"]
     assert m["min_distance"] >= 0.2                   # the social margin, less sampling
-    assert m["time_to_goal"] < 20.0
+    assert m["time_to_goal"] < 7.0 / robot.max_v + 10.0

@@ -4,11 +4,15 @@ Written in the style of PythonRobotics' ``dynamic_window_approach.py``: pure fun
 after what they compute, units in comments, and one small :class:`DWAPlanner` whose ``step``
 chains them. Every candidate command ``(v, w)`` of the dynamic window is rolled out at once
 (exact constant-twist arcs), and every person is predicted with constant velocity over the same
-times, so one control step is a handful of array operations (about 0.3-1 ms for 105 candidates,
-10 prediction steps and 40 people).
+times, so one control step is a handful of array operations.
 
-**Admissible** (Fox et al. 1997, Sec. 4.1; the definition of a freeze, SPEC §7, shared by every
-planner of the simulation through :func:`calc_admissible`): a candidate is admissible when the
+**Horizon.** The rollouts look as far ahead as the robot needs to stop or step aside before a
+person it cannot stop: the braking time from top speed ``max_v / max_accel`` plus a
+``reaction_time`` (:meth:`DWAConfig.horizon`: 3.83 s for the TurtleBot 2, whose 0.3 m/s^2 need
+2.33 s to brake from 0.7 m/s; the former fixed 2 s did not even cover braking).
+
+**Admissible** (Fox et al. 1997, Sec. 4.1; shared by every planner of the simulation through
+:func:`calc_admissible` and :func:`window_admissible`): a candidate is admissible when the
 robot, after driving it for one control period, can still brake to rest at ``max_accel``
 before its disc touches a person's body (at the person's *current* position) or a wall::
 
@@ -17,27 +21,30 @@ before its disc touches a person's body (at the person's *current* position) or 
 with ``dist(v, w)`` the arc length before the first contact and ``v`` the speed actually
 driven this period towards the candidate (:func:`first_step`; the candidate itself when the
 window spans one period). By default the window spans one control period; with
-``DWAConfig.window_time`` it spans a fixed time whatever the control rate.
-People are moving, so a velocity
-that the classic rule admits can still meet someone later; that is what the *predicted*
-check is for, and it is a preference, not admissibility: a candidate is **conflict-free** when
-along its ``predict_time`` rollout it keeps the social margin to every constant-velocity
-predicted person (the margin shrinks to the current gap for someone already closer). DWA takes
-the cheapest conflict-free admissible candidate; when none is conflict-free (a person walking
-at the robot, whom a non-reacting crowd never stops) it takes the admissible candidate with the
-smallest predicted margin violation (mode ``evade``). Only when no candidate is admissible does
-the planner report ``admissible=False`` (a freeze) and take the candidate whose smallest gap is
-largest. Calling every predicted conflict "inadmissible" instead made DWA "freeze" whenever
-anyone walked towards it or overtook it, which is not what the paper's freezing rate counts
-(the robot halting).
+``DWAConfig.window_time`` it spans a fixed time whatever the control rate. DWA takes the
+cheapest admissible candidate; only when no candidate is admissible does it report
+``admissible=False`` (mode ``frozen``) and take the candidate whose smallest gap is largest.
 
-Cost of a candidate: ``to_goal_cost_gain`` x heading error at the rollout's end (towards the
-goal, or a world direction given by a deviation method) + ``progress_cost_gain`` x
-``1 - progress / (max_v T)`` (progress = reduction of the distance to the goal, or the advance
-along the direction, over the rollout; without it a DWA whose goal term is a heading only
-stops in front of any obstacle straight ahead: standing still keeps the heading error 0) +
-``speed_cost_gain`` x ``(max_v - v) / max_v`` + ``obstacle_cost_gain / (gap + 0.1 m)`` for the
-smallest predicted gap.
+**Cost** of a candidate, scored along its rollout against the constant-velocity people with the
+functions of :mod:`comet_opt.planners.ttc` (:func:`~comet_opt.planners.ttc.calc_rollout_costs`,
+so that DWA and the ``ttc`` planner differ in their candidates only)::
+
+    progress_cost_gain (1 - progress / (max_v T)) + ttc_cost_gain / ttc
+        + clearance_cost_gain (max(0, clearance_margin - clearance) / clearance_margin)^2
+        + to_goal_cost_gain |heading error at the end| + speed_cost_gain (max_v - v) / max_v
+
+* progress (m): the reduction of the distance to the goal (closest point of the rollout, a
+  rollout that reaches the goal counts by its arrival time), or the advance along the world
+  direction a deviation layer asks for. The distance to the goal is the navigation function of
+  the free space the corridor's walls leave (a convex region; Brock and Khatib's global DWA
+  uses the same idea on a grid). It removes the local minimum that stopped the former DWA in
+  front of a standing group: there, standing still was "conflict-free" and cheapest, while now
+  it scores no progress and any arc round the group scores some;
+* ttc (s): the time to the first predicted contact within the social margin (the contact
+  margin for CoMet's relaxed group), ``inf`` when none within the horizon;
+* clearance (m): the smallest predicted gap to a (not relaxed) person, a soft social term;
+* walls enter the time to collision like people (a constant arc over the whole horizon often
+  curls into a wall; the braking test keeps the robot off them).
 """
 
 from __future__ import annotations
@@ -52,6 +59,19 @@ from comet_opt.core.types import wrap_angle
 from comet_opt.models.profiles import RobotProfile
 
 from .base import BasePlanner, PlannerOptions
+from .navigation import NavigationCache
+from .ttc import (
+    PredictedScene,
+    TTCSettings,
+    calc_goal_progress,
+    calc_rollout_costs,
+    calc_wall_gaps,
+    person_radii,
+    standing_navigation,
+)
+
+#: Speed (m/s) below which a person stands (SPEC §2's ``static_speed`` default).
+STATIC_SPEED = 0.1
 
 __all__ = ["DWAConfig", "DWAPlanner", "calc_dynamic_window", "first_step",
            "sample_window",
@@ -66,8 +86,12 @@ class DWAConfig:
 
     Attributes
     ----------
-    predict_time : float
-        Rollout horizon (s).
+    predict_time : float or None
+        Rollout horizon (s); None (default): :meth:`horizon`, derived from the robot's limits.
+    reaction_time : float
+        Added to the braking time ``max_v / max_accel`` for the derived horizon (s).
+    min_predict_time : float
+        Shortest derived horizon (s).
     sim_dt : float
         Rollout step (s).
     n_v, n_w : int
@@ -78,43 +102,60 @@ class DWAConfig:
         Weight of ``1 - progress / (max_v predict_time)`` (module docstring).
     speed_cost_gain : float
         Weight of ``(max_v - v) / max_v``.
-    obstacle_cost_gain : float
-        Weight of ``1 / (gap + 0.1 m)`` for the smallest gap along the rollout.
+    ttc_cost_gain : float
+        Weight of ``1 / ttc`` (s).
+    clearance_cost_gain : float
+        Weight of the squared clearance shortfall below ``clearance_margin``.
     social_margin : float
-        Gap (m) the robot prefers to keep to people beyond contact (0 = bodies may touch).
+        Gap (m) beyond contact that the time to collision keeps from people standing still
+        (CoMet's relaxed people get ``contact_margin`` instead): DWA does not squeeze between
+        standing people.
+    contact_margin : float
+        The same gap (m) for walkers and relaxed people.
+    clearance_margin : float
+        Gap (m) below which the clearance cost starts.
     window_time : float or None
         Duration (s) of the dynamic window, independent of the control period **[choice]**:
         the candidates are the speeds reachable within ``max(window_time, dt)``
         (:meth:`window_span`), while the command returned each control period is the first
         step towards the chosen candidate, within that period's acceleration limits
         (``v +- max_accel dt``, ``w +- max_alpha dt``). None (default): one control period,
-        as Fox et al. (1997). It is not the default because widening the window at 20 Hz
-        did not remove the stall in front of a standing group with SPEC's constants and
-        changed the ROS node's path past a low-cohesion pair (docs/evaluation.md).
+        as Fox et al. (1997). 1 s cut collisions at 30 people on the tuning seeds (0.28 ->
+        0.18-0.24, ``docs/navigation.md``) but not at 50, made a spin in place "admissible"
+        inside a closing ring of people, and DWA + CoMet then no longer halts in front of a
+        wall of people it may not pass (it slides along it) and fails the ROS graph scenes.
     """
 
-    predict_time: float = 2.0
+    predict_time: float | None = None
+    reaction_time: float = 1.5
+    min_predict_time: float = 2.0
     sim_dt: float = 0.2
     n_v: int = 7
     n_w: int = 15
-    to_goal_cost_gain: float = 0.2
+    to_goal_cost_gain: float = 0.1
     progress_cost_gain: float = 2.0
-    speed_cost_gain: float = 0.3
-    obstacle_cost_gain: float = 0.08
+    speed_cost_gain: float = 0.1
+    ttc_cost_gain: float = 3.0
+    clearance_cost_gain: float = 1.0
     social_margin: float = 0.25
+    contact_margin: float = 0.05
+    clearance_margin: float = 0.3
     window_time: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("predict_time", "sim_dt"):
+        for name in ("sim_dt", "min_predict_time", "clearance_margin"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"dwa.{name}: must be > 0")
+        if self.predict_time is not None and not self.predict_time > 0:
+            raise ValueError("dwa.predict_time: must be > 0 or None")
         if self.window_time is not None and not self.window_time > 0:
             raise ValueError("dwa.window_time: must be > 0 or None")
         for name in ("n_v", "n_w"):
             if int(getattr(self, name)) < 2:
                 raise ValueError(f"dwa.{name}: must be an integer >= 2")
-        for name in ("to_goal_cost_gain", "progress_cost_gain", "speed_cost_gain",
-                     "obstacle_cost_gain", "social_margin"):
+        for name in ("reaction_time", "to_goal_cost_gain", "progress_cost_gain",
+                     "speed_cost_gain", "ttc_cost_gain", "clearance_cost_gain",
+                     "social_margin", "contact_margin"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"dwa.{name}: must be >= 0")
 
@@ -124,11 +165,37 @@ class DWAConfig:
         when ``window_time`` is None."""
         return dt if self.window_time is None else max(self.window_time, dt)
 
+    def horizon(self, limits) -> float:
+        """Rollout horizon (s): ``predict_time``, or ``max(min_predict_time,
+        max_v / max_accel + reaction_time)`` from the robot's limits."""
+        if self.predict_time is not None:
+            return float(self.predict_time)
+        return max(self.min_predict_time,
+                   float(limits.max_v) / float(limits.max_accel) + self.reaction_time)
+
+    def rollout_times(self, limits) -> np.ndarray:
+        """Rollout times ``t_k = k sim_dt``, ``k = 1..K``, ``K sim_dt >= horizon`` (s)."""
+        k = max(1, int(math.ceil(self.horizon(limits) / self.sim_dt - 1e-9)))
+        return self.sim_dt * np.arange(1, k + 1)
+
     @property
     def times(self) -> np.ndarray:
-        """Rollout times ``t_k = k sim_dt``, ``k = 1..K`` (s)."""
-        k = max(1, int(round(self.predict_time / self.sim_dt)))
-        return self.sim_dt * np.arange(1, k + 1)
+        """Rollout times for an explicit ``predict_time`` (s); see :meth:`rollout_times`."""
+        if self.predict_time is None:
+            raise ValueError("dwa.times: the horizon depends on the robot; use "
+                             "rollout_times(limits)")
+        return self.rollout_times(None)
+
+    def scoring(self) -> TTCSettings:
+        """The shared rollout scoring (:func:`~comet_opt.planners.ttc.calc_rollout_costs`)
+        with DWA's weights and margins."""
+        return TTCSettings(progress_weight=self.progress_cost_gain,
+                           ttc_weight=self.ttc_cost_gain,
+                           clearance_weight=self.clearance_cost_gain,
+                           social_margin=self.social_margin,
+                           contact_margin=self.contact_margin,
+                           clearance_margin=self.clearance_margin,
+                           walls_hard=False)
 
 
 def calc_dynamic_window(v: float, w: float, limits: RobotProfile, dt: float
@@ -203,11 +270,6 @@ def predict_people(positions: np.ndarray, velocities: np.ndarray, times: np.ndar
     return P[None] + Vp[None] * np.asarray(times, float)[:, None, None]
 
 
-def person_radii(people, default: float) -> np.ndarray:
-    """Body radius (m) of each person: their own, else ``default``; shape ``(N,)``."""
-    return np.array([default if p.radius is None else p.radius for p in people], float)
-
-
 def calc_people_gaps(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
                      contact: float | np.ndarray) -> np.ndarray:
     """Gap (m) between the robot and every predicted person at every rollout time.
@@ -220,47 +282,36 @@ def calc_people_gaps(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
     return np.sqrt(dx * dx + dy * dy) - contact
 
 
-def calc_wall_gaps(X: np.ndarray, Y: np.ndarray, walls: np.ndarray, radius: float
-                   ) -> np.ndarray:
-    """Smallest gap (m) between the robot disc and any wall segment, shape ``(S, K)``."""
-    walls = np.asarray(walls, float).reshape(-1, 2, 2)
-    if walls.shape[0] == 0:
-        return np.full(X.shape, np.inf)
-    A = walls[:, 0]                                    # (M, 2)
-    AB = walls[:, 1] - A
-    L2 = np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-12)
-    px = X[..., None] - A[:, 0]
-    py = Y[..., None] - A[:, 1]
-    s = np.clip((px * AB[:, 0] + py * AB[:, 1]) / L2, 0.0, 1.0)
-    dx = px - s * AB[:, 0]
-    dy = py - s * AB[:, 1]
-    return np.sqrt(dx * dx + dy * dy).min(axis=-1) - radius
-
-
 def calc_to_goal_cost(X: np.ndarray, Y: np.ndarray, TH: np.ndarray, goal: np.ndarray | None,
-                      direction: float | None = None) -> np.ndarray:
+                      direction: float | None = None, navigation=None) -> np.ndarray:
     """Heading error (rad) at each rollout's end, shape ``(S,)``.
 
     Towards ``goal`` (the angle between the final heading and the line from the final position
-    to the goal, as PythonRobotics), or towards a fixed world ``direction`` (rad) when given:
-    that is how a deviation angle steers DWA (:mod:`comet_opt.planners.deviation`).
+    to the goal, as PythonRobotics; with a ``navigation`` function, its steepest descent there
+    instead, the way round standing people), or towards a fixed world ``direction`` (rad) when
+    given: that is how a deviation angle steers DWA (:mod:`comet_opt.planners.steering`).
     """
     th_end = TH[:, -1]
     if direction is not None:
         return np.abs(wrap_angle(th_end - direction))
-    ang = np.arctan2(goal[1] - Y[:, -1], goal[0] - X[:, -1])
+    xe, ye = X[:, -1], Y[:, -1]
+    if navigation is not None:
+        h = 0.05                                        # finite-difference step (m)
+        gx = navigation(xe + h, ye) - navigation(xe - h, ye)
+        gy = navigation(xe, ye + h) - navigation(xe, ye - h)
+        ang = np.arctan2(-gy, -gx)
+    else:
+        ang = np.arctan2(goal[1] - ye, goal[0] - xe)
     return np.abs(wrap_angle(th_end - ang))
 
 
 def calc_progress(X: np.ndarray, Y: np.ndarray, x0: np.ndarray, goal: np.ndarray | None,
                   direction: float | None = None) -> np.ndarray:
-    """Progress (m) of each rollout, shape ``(S,)``: the reduction of the distance to
-    ``goal`` from ``x0`` to the rollout's end, or the advance along the world ``direction``
-    (rad) when given."""
-    if direction is not None:
-        return (X[:, -1] - x0[0]) * math.cos(direction) + (Y[:, -1] - x0[1]) * math.sin(direction)
-    d0 = float(np.hypot(*(np.asarray(goal, float) - x0)))
-    return d0 - np.hypot(goal[0] - X[:, -1], goal[1] - Y[:, -1])
+    """Progress (m) of each rollout, shape ``(S,)``: the distance to ``goal`` from ``x0``
+    minus the smallest distance along the rollout, or the advance along the world
+    ``direction`` (rad) when given (:func:`comet_opt.planners.ttc.calc_goal_progress`)."""
+    return calc_goal_progress(X, Y, float(x0[0]), float(x0[1]),
+                              None if goal is None else np.asarray(goal, float), direction)
 
 
 def calc_free_distance(V: np.ndarray, times: np.ndarray, contact_gaps: np.ndarray
@@ -302,10 +353,10 @@ def window_admissible(obs: Observation, limits: RobotProfile, config: DWAConfig 
     V, W = sample_window(calc_dynamic_window(obs.v, obs.omega, limits,
                                              config.window_span(obs.dt)), config.n_v,
                          config.n_w)
-    X, Y, _ = predict_trajectories(r.position[0], r.position[1], r.heading, V, W, config.times)
+    times = config.rollout_times(limits)
+    X, Y, _ = predict_trajectories(r.position[0], r.position[1], r.heading, V, W, times)
     return bool(calc_admissible(_step_speeds(V, obs, limits), calc_free_distance(
-        V, config.times, _static_gaps(X, Y, obs, limits, person_radius)), limits,
-        obs.dt).any())
+        V, times, _static_gaps(X, Y, obs, limits, person_radius)), limits, obs.dt).any())
 
 
 def _step_speeds(V: np.ndarray, obs: Observation, limits: RobotProfile) -> np.ndarray:
@@ -331,9 +382,9 @@ def _static_gaps(X: np.ndarray, Y: np.ndarray, obs: Observation, limits: RobotPr
 
 def dwa_control(obs: Observation, limits: RobotProfile, config: DWAConfig,
                 person_radius: float = 0.3, direction: float | None = None,
-                relaxed_ids: frozenset[int] = frozenset(), speed_cap: float | None = None
-                ) -> tuple[Command, dict]:
-    """One DWA step: the best admissible ``(v, w)`` of the dynamic window.
+                relaxed_ids: frozenset[int] = frozenset(), speed_cap: float | None = None,
+                navigation=None) -> tuple[Command, dict]:
+    """One DWA step: the cheapest admissible ``(v, w)`` of the dynamic window.
 
     The window spans :meth:`DWAConfig.window_span` ``(obs.dt)``; the returned command is
     :func:`first_step` towards the best candidate (within one period's acceleration limits).
@@ -355,12 +406,19 @@ def dwa_control(obs: Observation, limits: RobotProfile, config: DWAConfig,
         avoided): CoMet's fallback group, which the robot is allowed to pass through.
     speed_cap : float, optional
         An upper bound on ``v`` this step (m/s).
+    navigation : callable, optional
+        ``navigation(X, Y)``: path length to the goal (m) round the people standing and the
+        walls (:mod:`comet_opt.planners.navigation`, :class:`DWAPlanner` keeps one); the
+        straight line when None.
 
     Returns
     -------
     (Command, dict)
-        The command (``admissible=False`` when braking because nothing is admissible) and
-        diagnostics (number of admissible candidates, best cost terms).
+        The command (``admissible=False`` when braking because nothing is admissible; mode
+        ``evade`` when every admissible candidate meets someone within the horizon) and
+        diagnostics: ``admissible`` (count), ``conflict_free`` (admissible candidates with no
+        predicted contact within the social margin), ``candidates``, ``ttc`` (s) of the
+        chosen one and ``horizon`` (s).
     """
     r = obs.robot
     window = calc_dynamic_window(obs.v, obs.omega, limits, config.window_span(obs.dt))
@@ -368,56 +426,45 @@ def dwa_control(obs: Observation, limits: RobotProfile, config: DWAConfig,
         cap = max(window[0], min(window[1], speed_cap))
         window = (window[0], cap, window[2], window[3])
     V, W = sample_window(window, config.n_v, config.n_w)
-    times = config.times
-    X, Y, TH = predict_trajectories(r.position[0], r.position[1], r.heading, V, W, times)
+    times = config.rollout_times(limits)
+    x0, y0 = float(r.position[0]), float(r.position[1])
+    X, Y, TH = predict_trajectories(x0, y0, r.heading, V, W, times)
     ok = calc_admissible(_step_speeds(V, obs, limits), calc_free_distance(V, times, _static_gaps(
         X, Y, obs, limits, person_radius)), limits, obs.dt)
-    violation = np.zeros(V.shape)               # predicted social-margin violation (m)
-    clearance = np.full(V.shape, np.inf)
-    if obs.people:
-        P = np.array([p.position for p in obs.people])
-        Vp = np.array([p.velocity for p in obs.people])
-        contact = limits.radius + person_radii(obs.people, person_radius)      # (N,)
-        gaps = calc_people_gaps(X, Y, predict_people(P, Vp, times), contact)    # (S, K, N)
-        now = np.hypot(*(P - r.position).T) - contact                          # (N,)
-        margin = np.full(len(obs.people), config.social_margin)
-        relaxed = np.array([p.id in relaxed_ids for p in obs.people], bool)
-        margin[relaxed] = 0.0
-        margin = np.minimum(margin, np.maximum(now, 0.0))
-        min_gap = gaps.min(axis=1)                                             # (S, N)
-        violation = np.maximum(margin[None, :] - min_gap, 0.0).max(axis=1)
-        if not relaxed.all():           # relaxed people: contact only, no clearance cost
-            clearance = np.minimum(clearance, min_gap[:, ~relaxed].min(axis=1))
-    if obs.walls.size:
-        clearance = np.minimum(clearance, calc_wall_gaps(X, Y, obs.walls,
-                                                         limits.radius).min(axis=1))
-    safe = ok & (violation <= 0.0)
+    # score along the rollout from t = 0 with the shared functions (module docstring)
+    n = len(obs.people)
+    t0 = np.concatenate([[0.0], times])
+    X0 = np.concatenate([np.full((V.size, 1), x0), X], axis=1)
+    Y0 = np.concatenate([np.full((V.size, 1), y0), Y], axis=1)
+    scene = PredictedScene.build(
+        np.array([p.position for p in obs.people]).reshape(n, 2),
+        np.array([p.velocity for p in obs.people]).reshape(n, 2),
+        person_radii(obs.people, person_radius), limits.radius, obs.walls, t0,
+        np.array([p.id in relaxed_ids for p in obs.people], bool))
+    goal = np.asarray(r.goal, float)
+    cost, ttc, clearance, wall_ok = calc_rollout_costs(
+        X0, Y0, x0, y0, goal, direction, t0, scene, limits.max_v, float(times[-1]),
+        config.scoring(), navigation)
+    safe = ok & np.isinf(ttc)
     info = {"admissible": int(ok.sum()), "conflict_free": int(safe.sum()),
-            "candidates": int(ok.size)}
+            "candidates": int(ok.size), "horizon": float(times[-1])}
     if not ok.any():
         # Nothing admissible (a freeze): people here do not stop for a halted robot, so take
-        # the candidate whose worst gap is largest (an evasive move), and report the freeze.
-        best = int(np.argmax(np.where(np.isfinite(clearance), clearance, 1e9) - 1e-3 * V))
+        # the candidate that stays clear of people and walls longest (then: keeps the largest
+        # gap, then: is slowest), an evasive move, and report the freeze.
+        score = (np.where(np.isfinite(ttc), ttc, 1e3)
+                 + np.minimum(clearance, config.clearance_margin) - 1e-3 * V)
+        best = int(np.argmax(score))
         v_cmd, w_cmd = first_step(V[best], W[best], obs.v, obs.omega, limits, obs.dt)
+        info["ttc"] = float(ttc[best])
         return Command(v_cmd, w_cmd, admissible=False, mode="frozen"), info
-    goal_cost = calc_to_goal_cost(X, Y, TH, r.goal, direction)
-    progress = calc_progress(X, Y, r.position, r.goal, direction)
-    progress_cost = 1.0 - progress / (limits.max_v * float(times[-1]))
-    speed_cost = (limits.max_v - V) / limits.max_v
-    obstacle_cost = 1.0 / (np.maximum(clearance, 0.0) + 0.1)
-    cost = (config.to_goal_cost_gain * goal_cost + config.progress_cost_gain * progress_cost
-            + config.speed_cost_gain * speed_cost + config.obstacle_cost_gain * obstacle_cost)
-    # Near the goal, slow down so the robot stops on it rather than orbiting (2 s of travel).
-    dist = float(np.hypot(*(r.goal - r.position)))
-    if dist < limits.max_v * 2.0:
-        cost += config.speed_cost_gain * np.abs(V - dist / 2.0) / limits.max_v * 2.0
-    mode = ""
-    if safe.any():
-        cost = np.where(safe, cost, np.inf)
-    else:                               # every admissible candidate meets someone: evade
-        mode = "evade"
-        cost = np.where(ok, cost + 1e3 * violation, np.inf)
+    cost = (cost + config.to_goal_cost_gain * calc_to_goal_cost(X, Y, TH, goal, direction,
+                                                                navigation)
+            + config.speed_cost_gain * (limits.max_v - V) / limits.max_v)
+    cost = np.where(ok, cost, np.inf)
     best = int(np.argmin(cost))
+    mode = "" if safe.any() else "evade"
+    info["ttc"] = float(ttc[best])
     v_cmd, w_cmd = first_step(V[best], W[best], obs.v, obs.omega, limits, obs.dt)
     return Command(v_cmd, w_cmd, mode=mode), info
 
@@ -430,18 +477,33 @@ class DWAOptions(PlannerOptions):
 
 
 class DWAPlanner(BasePlanner):
-    """Plain DWA towards the goal (the baseline of the paper's Table III)."""
+    """Plain DWA towards the goal (the baseline of the paper's Table III).
+
+    Keeps the navigation function round the people standing
+    (:func:`~comet_opt.planners.ttc.standing_navigation`, recomputed when they change) and the
+    last step's diagnostics (:attr:`last_info`). :meth:`control` is the interface of a base
+    planner under a deviation layer (:mod:`comet_opt.planners.steering`).
+    """
 
     Options = DWAOptions
     name = "dwa"
 
+    def __init__(self, context, options: DWAOptions | None = None) -> None:
+        super().__init__(context, options)
+        self.navigation = NavigationCache()
+        self.last_info: dict = {}
+
     def control(self, observation: Observation, direction: float | None = None,
                 relaxed_ids: frozenset[int] = frozenset(),
                 speed_cap: float | None = None) -> Command:
-        """One DWA step, optionally steered (the interface of a base planner under a
-        deviation layer, :mod:`comet_opt.planners.steering`)."""
-        cmd, _ = dwa_control(observation, self.robot, self.options.dwa,
-                             self.context.person_radius, direction, relaxed_ids, speed_cap)
+        """One DWA step, optionally steered: towards the world ``direction`` (rad), the
+        social margin dropped for ``relaxed_ids``, the speed at most ``speed_cap`` (m/s)."""
+        config = self.options.dwa
+        radius = self.context.person_radius
+        nf = standing_navigation(observation, self.navigation, self.robot.radius, radius,
+                                 config.social_margin, 0.0, STATIC_SPEED, relaxed_ids)
+        cmd, self.last_info = dwa_control(observation, self.robot, config, radius, direction,
+                                          relaxed_ids, speed_cap, nf)
         return cmd
 
     def step(self, observation: Observation) -> Command:

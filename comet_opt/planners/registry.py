@@ -31,12 +31,16 @@ __all__ = ["PlannerFactory", "register_planner", "planner_factory", "available_p
 PlannerFactory = Callable[[PlannerContext], Planner]
 
 #: Built-in planners, one module each, in report order: name -> "module:class". The
-#: planners of the paper's Table III plus the MPC. A new built-in is its module plus one line.
+#: planners of the paper's Table III, the MPC, and the same deviation layers on the TTC
+#: sampler (:mod:`.ttc`). A new built-in is its module plus one line.
 _BUILTIN = {
     "dwa": "comet_opt.planners.dwa:DWAPlanner",
     "dwa-frozone": "comet_opt.planners.frozone_dwa:FrozoneDWA",
     "dwa-comet": "comet_opt.planners.comet_dwa:CometDWA",
     "mpc-comet": "comet_opt.planners.mpc_comet:MPCComet",
+    "ttc": "comet_opt.planners.ttc:TTCPlanner",
+    "ttc-frozone": "comet_opt.planners.ttc_frozone:FrozoneTTC",
+    "ttc-comet": "comet_opt.planners.ttc_comet:CometTTC",
 }
 BUILTIN_PLANNERS = tuple(_BUILTIN)
 
