@@ -520,7 +520,10 @@ def test_fatrop_on_many_zones_is_stopped(capsys, tmp_path):
 
     if "nlp-fatrop" not in available_solvers():
         pytest.skip("nlp-fatrop not installed (casadi)")
-    f = write(tmp_path, dict(PROBLEM, zones=PROBLEM["zones"] * 1000))
+    # 1,000 distinct zones (copies of one zone would be merged into one, issue 15)
+    z = PROBLEM["zones"][0]
+    zones = [dict(z, polygon=[[x + 0.001 * k, y] for x, y in z["polygon"]]) for k in range(1000)]
+    f = write(tmp_path, dict(PROBLEM, zones=zones))
     t0 = time.perf_counter()
     code, out, err = cli(capsys, ["deviation", f, "--solver", "nlp-fatrop", "--time-limit", "1"])
     assert time.perf_counter() - t0 < 45

@@ -410,7 +410,7 @@ def _crash_description(exitcode: int | None, log_path: str) -> str:
     return f"{how}: {last}" if how and last else how or last
 
 
-def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
+def run_chunk_isolated(chunk: Chunk, hard_timeout: float | None,
                        progress: Callable[[int], None] | None = None
                        ) -> Iterator[dict[str, Any]]:
     """Run a deviation chunk in a forked child; a measurement (its warm-up call, the warm
@@ -445,8 +445,10 @@ def run_chunk_isolated(chunk: Chunk, hard_timeout: float,
             while True:
                 # the limit is for a measurement (from its "start"); a child starting up (a fork
                 # of a large process under load can take a second) gets a generous allowance
-                if not parent.poll(hard_timeout if current is not None else
-                                   max(hard_timeout, 30.0)):
+                # (no limit at all: None, the isolation alone)
+                limit = hard_timeout if hard_timeout is None or current is not None else \
+                    max(hard_timeout, 30.0)
+                if not parent.poll(limit):
                     break                                   # the current measurement hangs
                 try:
                     msg = parent.recv()
