@@ -51,7 +51,7 @@ venv: sysdeps $(STAMP)
 run: sysdeps $(STAMP)
 	@echo "example: the built-in crowded scene -> out/example/"
 	@$(BIN)/comet-opt example --out out/example
-	@echo "simulate: the corridor at 10-50 people, four planners -> out/simulate/report.md"
+	@echo "simulate: the corridor at 10, 30, 50 people, every built-in planner -> out/simulate/report.md"
 	@$(BIN)/comet-opt simulate --preset quick --out out/simulate --overwrite
 	@echo "done: out/example/ and out/simulate/report.md"
 

@@ -19,6 +19,7 @@ solve, ``(step median - solve median) / step median`` (issue 15 target: <= 0.30)
     python benchmarks/bench_mpc.py               # 150 steps (15 s) per backend
     python benchmarks/bench_mpc.py --people 10   # the same with 10 walking people
     python benchmarks/bench_mpc.py --long        # 400 steps (to the goal) per backend
+    python benchmarks/bench_mpc.py --stages 15 --stage-dt 0.2 --people 10   # mpc-comet's 3 s
     python benchmarks/bench_mpc.py --json        # JSON list of rows
 """
 
@@ -78,11 +79,11 @@ def crowd(n_people: int, seed: int = 5):
     return np.array(pos).reshape(-1, 2), np.array(vel).reshape(-1, 2)
 
 
-def run(backend: str, steps: int, ref_every: int, profile, references, n_people: int = 0
-        ) -> dict:
+def run(backend: str, steps: int, ref_every: int, profile, references, n_people: int = 0,
+        stages: int = 20, stage_dt: float = 0.1) -> dict:
     zones, vels, goal = scene()
     P0, PV = crowd(n_people)
-    ctrl = MPCController(profile, MPCSettings(backend=backend))
+    ctrl = MPCController(profile, MPCSettings(N=stages, dt=stage_dt, backend=backend))
     reference = references(ctrl.ocp.person_form)
     R = profile.radius + ctrl.settings.person_radius + ctrl.settings.person_margin
     sim = Unicycle(DT / 5, "exact")
@@ -158,6 +159,10 @@ def main() -> int:
     ap.add_argument("--backends", nargs="*", default=None)
     ap.add_argument("--people", type=int, default=0,
                     help="walking people constrained individually (default 0)")
+    ap.add_argument("--stages", type=int, default=20,
+                    help="MPC stages N (default 20; mpc-comet plans with 15)")
+    ap.add_argument("--stage-dt", type=float, default=0.1,
+                    help="MPC stage length (s; default 0.1; mpc-comet: its 0.2 s period)")
     ap.add_argument("--json", action="store_true", help="print a JSON list of rows")
     args = ap.parse_args()
     steps = args.steps or (400 if args.long else 150)
@@ -168,14 +173,15 @@ def main() -> int:
         """ipopt at tol 1e-10 with the controller's person constraint form."""
         if form not in cache:
             cache[form] = make_backend("ipopt", profile, MPCSettings(
-                backend="ipopt", tol=1e-10, max_iter=500, time_budget=10.0,
-                person_constraint=form))
+                N=args.stages, dt=args.stage_dt, backend="ipopt", tol=1e-10, max_iter=500,
+                time_budget=10.0, person_constraint=form))
         return cache[form]
 
     rows = []
     for b in args.backends or available_backends():
         t0 = time.perf_counter()
-        rows.append(run(b, steps, args.ref_every, profile, references, args.people))
+        rows.append(run(b, steps, args.ref_every, profile, references, args.people,
+                        args.stages, args.stage_dt))
         rows[-1]["wall_s"] = time.perf_counter() - t0
     ip = next((r for r in rows if r["backend"] == "ipopt"), None)
     for r in rows:
@@ -192,7 +198,8 @@ def main() -> int:
            f"{'success':>7s} {'u0 err max':>10s} {'u0 err med':>10s} {'jerk':>6s} "
            f"{'ang jerk':>8s} {'w flips':>7s} {'goal':>5s} {'clear m':>7s} {'x ipopt':>7s} "
            f"{'step x':>6s} {'relaxed':>7s} {'person m':>8s} {'py share':>8s}")
-    print(f"N = 20, dt = 0.1 s, 10 moving zones, {args.people} walking people, turtlebot4, "
+    print(f"N = {args.stages}, dt = {args.stage_dt} s, 10 moving zones, {args.people} walking "
+          f"people, turtlebot4, "
           f"{steps} steps max per backend; times in us (solve = backend, step = whole step())")
     print(hdr)
     for r in rows:

@@ -1,11 +1,13 @@
-"""Cost of the simulation's parts: one DWA step, one CoMet/Frozone deviation step, one trial.
+"""Cost of the simulation's parts: one control tick of every planner, one trial.
 
     python benchmarks/bench_simulation.py            # short (~20 s)
     python benchmarks/bench_simulation.py --long     # more repetitions and crowd sizes
     python benchmarks/bench_simulation.py --json     # rows as JSON
 
-Prints per-call medians measured side by side in one run, and the trial times per planner on
-the corridor, from which the full Table III sweep's cost on 2 cores follows.
+Prints per-call medians measured side by side in one run (a control tick of each planner at
+10-50 people: issue 12's target is <= 5 ms median for ``ttc`` at 50), and the CPU time of a
+corridor trial per planner, from which the full Table III sweep's cost on 2 idle cores
+follows; writes the rows to ``--out`` (JSON).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import argparse
 import json
 import statistics
 import time
+from pathlib import Path
 
 from comet_opt.core.params import CometParams
 from comet_opt.core.planning import Observation
@@ -44,10 +47,15 @@ def _median_us(fn, reps: int) -> float:
     return 1e6 * statistics.median(ts)
 
 
+PLANNERS = ("dwa", "dwa-frozone", "dwa-comet", "mpc-comet", "ttc", "ttc-frozone", "ttc-comet")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--json", action="store_true", help="print the rows as JSON")
     ap.add_argument("--long", action="store_true")
+    ap.add_argument("--out", default="out/bench_simulation.json",
+                    help="where the rows are written (JSON)")
     args = ap.parse_args()
     reps = 300 if args.long else 60
     limits = get_profile("turtlebot2")
@@ -55,17 +63,18 @@ def main() -> None:
     rows = []
     for peds in ((10, 30, 50) if not args.long else (10, 20, 30, 40, 50)):
         obs = _observation(peds)
-        rows.append({"what": "dwa step", "peds": peds, "seen": len(obs.people),
+        rows.append({"what": "dwa_control", "peds": peds, "seen": len(obs.people),
                      "median_us": _median_us(lambda o=obs: dwa_control(o, limits, DWAConfig()),
                                              reps)})
-        for name in ("dwa-frozone", "dwa-comet", "mpc-comet"):
+        for name in PLANNERS:       # one control tick of each planner, side by side
             pl = make_planner(name, ctx)
             rows.append({"what": f"{name} step", "peds": peds, "seen": len(obs.people),
                          "median_us": _median_us(lambda p=pl, o=obs: p.step(o), reps)})
     trials = 6 if args.long else 2
     cfg = EvalConfig()
-    for name in ("dwa", "dwa-frozone", "dwa-comet", "mpc-comet"):
-        for peds in (10, 50):
+    sizes = (10, 30, 50)
+    for name in PLANNERS:
+        for peds in sizes:
             ts = []
             for s in range(trials):
                 c0 = time.process_time()
@@ -73,17 +82,27 @@ def main() -> None:
                 ts.append(time.process_time() - c0)
             rows.append({"what": f"{name} trial (CPU)", "peds": peds, "seen": None,
                          "median_us": 1e6 * statistics.median(ts)})
+    # the Table III sweep: 7 planners x 10-50 people x 100 seeds; the sizes between the
+    # measured ones interpolated linearly
+    per = {(r["what"], r["peds"]): r["median_us"] / 1e6 for r in rows if "trial" in r["what"]}
+    est = 0.0
+    for name in PLANNERS:
+        t10, t30, t50 = (per[(f"{name} trial (CPU)", n)] for n in sizes)
+        est += 100 * (t10 + (t10 + t30) / 2 + t30 + (t30 + t50) / 2 + t50)
+    rows.append({"what": "Table III sweep on 2 idle cores (s, estimate)", "peds": 0,
+                 "seen": None, "median_us": 1e6 * est / 2})
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(rows, indent=1) + "\n")
     if args.json:
         print(json.dumps(rows))
         return
-    print(f"{'what':28s} {'peds':>5s} {'seen':>5s} {'median':>12s}")
+    print(f"{'what':46s} {'peds':>5s} {'seen':>5s} {'median':>12s}")
     for r in rows:
         v = r["median_us"]
         txt = f"{v:9.0f} us" if v < 1e5 else f"{v / 1e6:9.2f} s "
-        print(f"{r['what']:28s} {r['peds']:5d} {str(r['seen'] or ''):>5s} {txt:>12s}")
-    per_trial = [r["median_us"] / 1e6 for r in rows if "trial" in r["what"]]
-    est = statistics.mean(per_trial) * 2000 / 2
-    print(f"\nestimated full Table III sweep (2000 trials) on 2 idle cores: {est:.0f} s")
+        print(f"{r['what']:46s} {r['peds']:5d} {str(r['seen'] or ''):>5s} {txt:>12s}")
+    print(f"rows written to {out}")
 
 
 if __name__ == "__main__":

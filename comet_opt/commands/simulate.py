@@ -1,8 +1,9 @@
 """``comet-opt simulate``: run planners in simulated crowds, write a CSV and a report.
 
-Presets: ``quick`` (the default, what ``make run`` runs: the corridor at 10-50 pedestrians,
-all four planners, 20 trials per cell, about 2 minutes on 2 cores) and ``table3`` (the paper's
-full Table III sweep, 100 trials per cell). Explicit options override a preset's values.
+Presets: ``quick`` (the default, what ``make run`` runs: the corridor at 10, 30 and 50
+pedestrians, every built-in planner, 20 trials per cell, about 3 minutes on 2 cores) and
+``table3`` (the paper's full Table III sweep at 10-50 pedestrians, 100 trials per cell, every
+built-in planner). Explicit options override a preset's values.
 """
 
 from __future__ import annotations
@@ -18,13 +19,18 @@ from . import UsageError
 NAME = "simulate"
 HELP = "simulate planners in crowds (Table III and beyond): CSV, Markdown report, figures"
 
+#: Every built-in planner: the paper's three on DWA, the MPC, and the same two deviation layers
+#: on the time-to-collision sampler (issue 12: CoMet measured on a base planner that does not
+#: collide).
+ALL_PLANNERS = ["dwa", "dwa-frozone", "dwa-comet", "mpc-comet", "ttc", "ttc-frozone",
+                "ttc-comet"]
 PRESETS = {
-    "quick": {"scenario": "corridor", "peds": [10, 20, 30, 40, 50], "trials": 20,
-              "planners": ["dwa", "dwa-frozone", "dwa-comet", "mpc-comet"]},
+    "quick": {"scenario": "corridor", "peds": [10, 30, 50], "trials": 20,
+              "planners": ALL_PLANNERS},
     "table3": {"scenario": "corridor", "peds": [10, 20, 30, 40, 50], "trials": 100,
-               "planners": ["dwa", "dwa-frozone", "dwa-comet", "mpc-comet"]},
+               "planners": ALL_PLANNERS},
     "smoke": {"scenario": "corridor", "peds": [10, 30], "trials": 2,
-              "planners": ["dwa", "dwa-frozone", "dwa-comet", "mpc-comet"]},
+              "planners": ["dwa", "dwa-comet", "mpc-comet", "ttc-comet"]},
 }
 SCENARIO_SIZES = {"open": [50, 75, 100], "replay": [0]}
 
