@@ -261,37 +261,53 @@ def track_targets(x, y, heading, v, omega, psi: np.ndarray, u: np.ndarray,
     psi = np.asarray(psi, float)
     u = np.asarray(u, float)
     S = psi.shape[0]
-    TH, V, W = (np.empty((S, K + 1)) for _ in range(3))
-    th, vv, ww = (np.broadcast_to(np.asarray(z, float), (S,)).copy()
-                  for z in (heading, v, omega))
-    TH[:, 0], V[:, 0], W[:, 0] = th, vv, ww
+    # The heading and the turn rate depend on the target heading only, not on its speed: from
+    # one start state they are integrated once per distinct heading (72 + 4 instead of 500)
+    if np.ndim(heading) == 0 and np.ndim(omega) == 0:
+        hp, inv = np.unique(psi, return_inverse=True)
+    else:
+        hp, inv = psi, np.arange(S)
+    H = hp.shape[0]
+    THh, Wh = np.empty((H, K + 1)), np.empty((H, K + 1))
+    COS = np.empty((H, K))                     # max(cos(heading error), 0) at each step
+    th = np.broadcast_to(np.asarray(heading, float), (H,)).copy()
+    ww = np.broadcast_to(np.asarray(omega, float), (H,)).copy()
+    THh[:, 0], Wh[:, 0] = th, ww
     inv_tau = 1.0 / turn_time_constant
-    for k in range(K):                         # speeds and heading, step by step
+    for k in range(K):                         # heading, step by step
         h = float(steps[k])
-        e = (psi - th + np.pi) % (2.0 * np.pi) - np.pi                  # heading error (rad)
+        e = (hp - th + np.pi) % (2.0 * np.pi) - np.pi                   # heading error (rad)
         ae = np.abs(e)
         w_des = np.copysign(np.minimum(np.minimum(ae * inv_tau, max_omega),
                                        np.sqrt((2.0 * max_alpha) * ae)), e)
         ww_new = np.minimum(np.maximum(w_des, ww - max_alpha * h), ww + max_alpha * h)
-        v_des = np.minimum(np.maximum(u * np.maximum(np.cos(e), 0.0), -max_reverse), max_v)
-        vv = np.minimum(np.maximum(v_des, vv - max_accel * h), vv + max_accel * h)
+        COS[:, k] = np.maximum(np.cos(e), 0.0)
         th = th + (0.5 * h) * (ww + ww_new)    # constant angular acceleration: exact
         ww = ww_new
-        TH[:, k + 1], V[:, k + 1], W[:, k + 1] = th, vv, ww
+        THh[:, k + 1], Wh[:, k + 1] = th, ww
+    V = np.empty((S, K + 1))
+    vv = np.broadcast_to(np.asarray(v, float), (S,)).copy()
+    V[:, 0] = vv
+    for k in range(K):                         # speed, step by step
+        h = float(steps[k])
+        v_des = np.minimum(np.maximum(u * COS[inv, k], -max_reverse), max_v)
+        vv = np.minimum(np.maximum(v_des, vv - max_accel * h), vv + max_accel * h)
+        V[:, k + 1] = vv
     # positions, all steps at once: Simpson's rule on the exact heading and speed
     hk = steps[None, :]
-    th_mid = TH[:, :-1] + (0.125 * hk) * (3.0 * W[:, :-1] + W[:, 1:])
+    th_mid = THh[:, :-1] + (0.125 * hk) * (3.0 * Wh[:, :-1] + Wh[:, 1:])
+    c, sn = np.cos(THh)[inv], np.sin(THh)[inv]
+    cm, sm = np.cos(th_mid)[inv], np.sin(th_mid)[inv]
     v_mid = 0.5 * (V[:, :-1] + V[:, 1:])
-    c, sn = np.cos(TH), np.sin(TH)
-    dx = (hk / 6.0) * (V[:, :-1] * c[:, :-1] + 4.0 * v_mid * np.cos(th_mid) + V[:, 1:] * c[:, 1:])
-    dy = (hk / 6.0) * (V[:, :-1] * sn[:, :-1] + 4.0 * v_mid * np.sin(th_mid)
-                       + V[:, 1:] * sn[:, 1:])
+    dx = (hk / 6.0) * (V[:, :-1] * c[:, :-1] + 4.0 * v_mid * cm + V[:, 1:] * c[:, 1:])
+    dy = (hk / 6.0) * (V[:, :-1] * sn[:, :-1] + 4.0 * v_mid * sm + V[:, 1:] * sn[:, 1:])
     X = np.empty((S, K + 1))
     Y = np.empty((S, K + 1))
     X[:, 0] = x
     Y[:, 0] = y
     X[:, 1:] = np.asarray(x, float).reshape(-1, 1) + np.cumsum(dx, axis=1)
     Y[:, 1:] = np.asarray(y, float).reshape(-1, 1) + np.cumsum(dy, axis=1)
+    TH, W = THh[inv], Wh[inv]
     return X, Y, TH, V, W
 
 
