@@ -33,11 +33,11 @@ so that DWA and the ``ttc`` planner differ in their candidates only)::
         + clearance_cost_gain (max(0, clearance_margin - clearance) / clearance_margin)^2
         + to_goal_cost_gain |heading error at the end| + speed_cost_gain (max_v - v) / max_v
 
-* progress (m): the reduction of the distance to the goal (closest point of the rollout, a
-  rollout that reaches the goal counts by its arrival time), or the advance along the world
-  direction a deviation layer asks for. The distance to the goal is the navigation function of
-  the free space the corridor's walls leave (a convex region; Brock and Khatib's global DWA
-  uses the same idea on a grid). It removes the local minimum that stopped the former DWA in
+* progress (m): the reduction of the distance to the goal (at the rollout's end, a rollout
+  that reaches the goal counts by its arrival time), or the advance along the world direction
+  a deviation layer asks for. The distance to the goal is the navigation function round the
+  people standing and the walls (:mod:`comet_opt.planners.navigation`; Brock and Khatib's
+  global DWA uses the same idea on a grid). It removes the local minimum that stopped the former DWA in
   front of a standing group: there, standing still was "conflict-free" and cheapest, while now
   it scores no progress and any arc round the group scores some;
 * ttc (s): the time to the first predicted contact within the social margin (the contact

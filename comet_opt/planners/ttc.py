@@ -24,8 +24,8 @@ planner measures (:func:`calc_rollout_costs`)
   moving away is still rewarded;
 * the **clearance** (m): the smallest predicted gap to a person who is not relaxed (people of
   CoMet's fallback group, ``relaxed``, count for the time to collision only);
-* the **progress** (m): the reduction of the distance to the goal (the closest point of the
-  rollout; a rollout that arrives counts by its arrival time, and nothing after it counts),
+* the **progress** (m): the reduction of the distance to the goal (at the rollout's end; a
+  rollout that arrives counts by its arrival time, and nothing after it counts),
   the distance being a navigation function round the people standing and the walls
   (:mod:`comet_opt.planners.navigation`: without it a robot with a short horizon stalls in
   front of a standing group); or the advance along a world ``direction`` when a deviation
@@ -418,13 +418,19 @@ def calc_goal_progress(X: np.ndarray, Y: np.ndarray, x0: float, y0: float,
                        max_v: float = 0.0, navigation=None) -> np.ndarray:
     """Progress (m) of each rollout, shape ``(S,)``.
 
-    Towards ``goal``: the distance to it now minus the smallest distance along the rollout,
-    the distance being the ``navigation`` function (the path length round standing people and
+    Towards ``goal``: the distance to it now minus the distance at the rollout's end, the
+    distance being the ``navigation`` function (the path length round standing people and
     walls, :mod:`comet_opt.planners.navigation`; the straight line when None); along a world
     ``direction`` (rad) when given: the advance along it at the rollout's end. A rollout that
     arrives (``arrival``, :func:`calc_arrival`, at ``times[arrival]``) is worth the whole
     distance plus what it could still drive at ``max_v`` in the time left
     (``d0 + max_v (T - t_arrival)``), so that the cost reads as the estimated time to the goal.
+
+    **[choice]** The end, not the closest point along the rollout: with the closest point a
+    rollout that backs away scores no progress but no loss either, the same as stopping, and
+    gains time to collision; the sampler then fled from head-on walkers out of the corridor's
+    start, where the faster walkers caught it (tuning seeds 1000-1099 at 50 people: success
+    0.84 -> 0.93, at-fault collisions 0.18 -> 0.11, ``docs/evaluation.md``).
     """
     dist = navigation if navigation is not None else (
         lambda A, B: np.hypot(goal[0] - A, goal[1] - B))
@@ -432,7 +438,7 @@ def calc_goal_progress(X: np.ndarray, Y: np.ndarray, x0: float, y0: float,
     if direction is not None:
         p = (X[:, -1] - x0) * math.cos(direction) + (Y[:, -1] - y0) * math.sin(direction)
     else:
-        p = d0 - dist(X, Y).min(axis=1)
+        p = d0 - dist(X[:, -1], Y[:, -1])
     if arrival is not None and times is not None:
         got = arrival < X.shape[1]
         if got.any():
