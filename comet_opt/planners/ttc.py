@@ -430,7 +430,8 @@ def calc_goal_progress(X: np.ndarray, Y: np.ndarray, x0: float, y0: float,
     rollout that backs away scores no progress but no loss either, the same as stopping, and
     gains time to collision; the sampler then fled from head-on walkers out of the corridor's
     start, where the faster walkers caught it (tuning seeds 1000-1099 at 50 people: success
-    0.84 -> 0.93, at-fault collisions 0.18 -> 0.11, ``docs/evaluation.md``).
+    0.88 -> 0.93, at-fault collisions 0.13 -> 0.11, collisions 0.19 -> 0.23, the last two
+    within their intervals; ``docs/evaluation.md``).
     """
     dist = navigation if navigation is not None else (
         lambda A, B: np.hypot(goal[0] - A, goal[1] - B))
