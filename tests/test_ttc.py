@@ -201,11 +201,11 @@ def test_navigation_function_leads_round_a_standing_group():
 # -- closed loop, judged from the trajectory -------------------------------------------------
 
 @pytest.mark.parametrize("speed, dy", [(1.3, 0.0), (1.0, 0.1), (0.6, -0.1)])
-def test_head_on_walker_avoided_without_contact_by_ttc_and_the_comet_wrapper(speed, dy):
+def test_head_on_walker_avoided_without_contact_by_every_comet_planner(speed, dy):
     sc = _scene([[7.0, dy]], [[-speed, 0.0]])
     blind, _ = _gaps(run_trial(sc, Straight(), LIMITS))
     assert blind < 0.0                                 # the scene bites: straight on hits
-    for name in ("ttc", "ttc-comet", "ttc-frozone"):
+    for name in ("ttc", "ttc-comet", "ttc-frozone", "dwa-comet", "mpc-comet"):
         tr = run_trial(sc, _planner(name), LIMITS)
         person, _ = _gaps(tr)
         assert person > 0.0, name
