@@ -18,9 +18,12 @@ Each command tick (the ``rate`` timer, or the first odometry message of a period
 1. emergency stop latched -> zero;
 2. no active goal -> one zero on becoming idle, then silence (teleop may drive);
 3. the watchdog finds odometry or people older than their timeouts -> zero, and says why;
-4. goal within ``goal_tolerance`` -> brake within the limits, then idle;
+4. goal within ``goal_tolerance`` (SPEC §7's success) -> reached: brake within the limits to
+   rest (even if that carries the robot out of the tolerance again), then idle;
 5. otherwise a plan is requested from the planning thread: the planner's command
-   (``comet_opt.planners``: DWA+CoMet or MPC+CoMet) goes out through
+   (``comet_opt.planners``: DWA+CoMet or MPC+CoMet), its speed capped by
+   :func:`comet_opt_ros.safety.approach_speed` (braking to rest then ends within about half
+   the tolerance after entering it), goes out through
    :func:`comet_opt_ros.safety.limit_command` as soon as it is computed; a planner exception
    -> zero and the reason.
 
@@ -76,7 +79,7 @@ from .conversions import (
     scene_markers,
     status_array,
 )
-from .safety import EmergencyStopLatch, Watchdog, limit_command
+from .safety import EmergencyStopLatch, Watchdog, approach_speed, limit_command
 from .settings import NODE_NAME, PlannerNodeSettings, SettingsError, declared_defaults
 from .tracking import BoundedDetections, PoseArrayTracker, bound_detections
 
@@ -168,6 +171,7 @@ class CometPlannerNode(Node):
         self._odom_rx: float | None = None
         self._odom_rx_wall: float | None = None
         self._goal: np.ndarray | None = None
+        self._arriving = False               # inside goal_tolerance once: braking to rest
         #: (people, stamp, groups, receipt time): replaced whole by the perception callback
         self._crowd: tuple[tuple[Person, ...], float, Any, float | None] = ((), 0.0, None, None)
         self._bounded: BoundedDetections | None = None
@@ -263,6 +267,7 @@ class CometPlannerNode(Node):
             return
         with self._lock:
             self._goal = goal
+            self._arriving = False
             self._idle_announced = False
         self.get_logger().info(f"new goal ({goal[0]:.2f}, {goal[1]:.2f})")
 
@@ -434,14 +439,20 @@ class CometPlannerNode(Node):
                 self._stale_kind = ""
             self._reason = ""
             to_goal = float(np.hypot(*(self._goal - self._odom.position)))
-            if to_goal <= s.goal_tolerance:
+            if to_goal <= s.goal_tolerance and not self._arriving:
+                # reached (SPEC §7: within the tolerance), once: braking to rest follows even
+                # if it carries the robot out of the tolerance (no re-planning at speed)
+                self._arriving = True
+                self.get_logger().info(f"goal reached ({to_goal:.2f} m)")
+            if self._arriving:
                 self._pending = None
                 lim = limit_command(0.0, 0.0, self._last_cmd, s.profile, s.period,
                                     s.allow_reverse)
                 self._publish(lim.v, lim.omega)
                 if lim.v == 0.0 and lim.omega == 0.0:
-                    self.get_logger().info(f"goal reached ({to_goal:.2f} m)")
+                    self.get_logger().info(f"at rest {to_goal:.2f} m from the goal")
                     self._goal = None
+                    self._arriving = False
                     self._idle_announced = True
                 self._status("ok", "goal reached", {"state": "arrived", "to_goal": to_goal})
                 return
@@ -504,6 +515,10 @@ class CometPlannerNode(Node):
         with self._lock:
             if self._pending != request or self._estop.latched or self._goal is None:
                 return                  # too late (a brake went out), or stopped meanwhile
+            cap = approach_speed(float(np.hypot(*(goal - odom.position))), s.profile,
+                                 s.goal_tolerance)
+            capped = abs(v) > cap
+            v = min(max(v, -cap), cap)
             lim = limit_command(v, omega, self._last_cmd, s.profile, s.period,
                                 s.allow_reverse)
             self._publish(lim.v, lim.omega)
@@ -513,7 +528,8 @@ class CometPlannerNode(Node):
         level = "ok" if getattr(cmd, "admissible", True) else "warn"
         self._status(level, f"driving: {mode}", {
             "state": "driving", "mode": mode, "phi": float(getattr(cmd, "phi", 0.0)),
-            "solve_time_ms": 1e3 * solve_time, "clipped": lim.clipped,
+            "solve_time_ms": 1e3 * solve_time,
+            "clipped": ",".join(filter(None, ("approach" if capped else "", lim.clipped))),
             "to_goal": float(np.hypot(*(goal - odom.position))),
             "latency_ms": 1e3 * (time.perf_counter() - self._odom_rx_wall)})
 

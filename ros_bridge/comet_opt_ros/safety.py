@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 from comet_opt.models.profiles import RobotProfile
 
-__all__ = ["LimitedCommand", "limit_command", "Watchdog", "EmergencyStopLatch"]
+__all__ = ["LimitedCommand", "limit_command", "approach_speed", "Watchdog",
+           "EmergencyStopLatch"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,23 @@ def limit_command(v: float, omega: float, previous: tuple[float, float],
     v_a = _clip(v_a, v_lo, limits.max_v)
     w_a = _clip(w_a, -limits.max_omega, limits.max_omega)
     return LimitedCommand(v_a, w_a, ",".join(what))
+
+
+def approach_speed(to_goal: float, limits: RobotProfile, tolerance: float) -> float:
+    """Largest speed (m/s) from which the robot brakes to rest within ``to_goal - tolerance /
+    2``: ``sqrt(2 max_accel (to_goal - tolerance / 2))``, at most ``max_v`` (0 within half the
+    tolerance); so it comes to rest within about half the ``tolerance`` after entering it.
+
+    The node caps every planned ``|v|`` by it: the planners score a rollout that passes within
+    the tolerance as arrived whatever its speed there, and a robot whose braking distance from
+    top speed exceeds the tolerance (the TurtleBot 2: 0.82 m from 0.7 m/s at 0.3 m/s^2, with a
+    0.3 m tolerance) came at its goal at speed, overshot it and circled it (``docs/ros.md``).
+    It binds only on such robots (the TurtleBot 3 and 4 brake from top speed within 0.11 m,
+    less than half the 0.3 m tolerance).
+    """
+    d = float(to_goal) - 0.5 * float(tolerance)
+    d = max(d, 0.0) if math.isfinite(d) else 0.0
+    return min(float(limits.max_v), math.sqrt(2.0 * float(limits.max_accel) * d))
 
 
 @dataclass

@@ -7,10 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from comet_opt.models.profiles import RobotProfile
+from comet_opt.models.profiles import PROFILES, RobotProfile
 from comet_opt_ros.safety import (
     EmergencyStopLatch,
     Watchdog,
+    approach_speed,
     limit_command,
 )
 from comet_opt_ros.tracking import PoseArrayTracker, PoseTrackerSettings, bound_detections
@@ -96,6 +97,20 @@ def test_limit_command_random_sequences_stay_within_limits():
         assert abs(out.v - prev[0]) <= LIM.max_accel * 0.05 + 1e-12
         assert abs(out.omega - prev[1]) <= LIM.max_alpha * 0.05 + 1e-12
         prev = (out.v, out.omega)
+
+
+def test_approach_speed_brakes_to_rest_within_half_the_tolerance():
+    tb2 = PROFILES["turtlebot2"]                  # 0.7 m/s, 0.3 m/s^2: 0.82 m to brake
+    assert approach_speed(5.0, tb2, 0.3) == tb2.max_v
+    assert approach_speed(0.15, tb2, 0.3) == 0.0 == approach_speed(0.0, tb2, 0.3)
+    assert approach_speed(float("nan"), tb2, 0.3) == 0.0
+    for d in (0.2, 0.3, 0.5, 0.9):
+        v = approach_speed(d, tb2, 0.3)
+        assert v * v / (2.0 * tb2.max_accel) == pytest.approx(min(d - 0.15, 0.7**2 / 0.6))
+    # the TurtleBot 3 and 4 brake from top speed within half the tolerance: never capped
+    # outside the tolerance (where the node plans)
+    for name in ("turtlebot3_burger", "turtlebot3_waffle", "turtlebot4"):
+        assert approach_speed(0.3, PROFILES[name], 0.3) == PROFILES[name].max_v
 
 
 def test_watchdog_reasons():
