@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 pytest.importorskip("rclpy", reason="the ros-jazzy-* wheels (extra [ros]) are not installed")
 
@@ -38,12 +39,31 @@ from comet_opt.models.profiles import get_profile  # noqa: E402
 from comet_opt_ros.fake_crowd import SCENARIOS, FakeCrowd  # noqa: E402
 from comet_opt_ros.fake_turtlebot import FakeTurtleBot  # noqa: E402
 from comet_opt_ros.planner_node import CometPlannerNode  # noqa: E402
+from comet_opt_ros.settings import PlannerNodeSettings, flatten_ros_yaml  # noqa: E402
 
 ROS_DIR = Path(__file__).resolve().parents[1] / "ros_bridge"
-PROFILE = get_profile("turtlebot4")
+#: The TurtleBots with a config/<robot>.yaml (the launch file's ``robot`` choices).
+ROBOTS = sorted(p.stem for p in (ROS_DIR / "config").glob("*.yaml"))
+PROFILE = get_profile("turtlebot4")             # the World's robot unless a test says otherwise
 RATE = 20.0
-#: Node parameters of config/turtlebot4.yaml that matter for the scenes.
-SCENE_PARAMS = {"comet.inflation": 0.9, "comet.sensing_x_min": 0.0}
+
+
+def _config(robot: str) -> dict:
+    """The node's parameters in config/<robot>.yaml, flattened with dots as the node reads a
+    ``--params-file`` (SPEC defaults for every ``comet.*`` constant the file leaves out)."""
+    path = ROS_DIR / "config" / f"{robot}.yaml"
+    return flatten_ros_yaml(yaml.safe_load(path.read_text()))
+
+
+def _cmd_type(robot: str) -> str:
+    """The command type the node takes from config/<robot>.yaml (through its profile)."""
+    stamped = PlannerNodeSettings.from_parameters(_config(robot)).cmd_stamped
+    return "TwistStamped" if stamped else "Twist"
+
+
+#: (config, cmd_type) of the scene tests: every TurtleBot with its config's command type
+#: (plain Twist on the TurtleBot 2), and the TurtleBot 4 once more with the other type.
+SCENE_CASES = [(robot, _cmd_type(robot)) for robot in ROBOTS] + [("turtlebot4", "Twist")]
 
 
 def _domain_id() -> int:
@@ -101,8 +121,8 @@ class World:
         self.nodes = [self.robot, self.crowd, self.tester]
         self.node = None
         if planner_node:
-            params = {"use_sim_time": True, "robot_profile": "turtlebot4", "cmd_type": cmd_type,
-                      "cmd_topic": "/cmd_vel", "rate": RATE, **(node_params or {})}
+            params = {"use_sim_time": True, "robot_profile": "turtlebot4", "rate": RATE,
+                      **(node_params or {}), "cmd_type": cmd_type, "cmd_topic": "/cmd_vel"}
             self.node = CometPlannerNode(context=context, parameter_overrides=[
                 Parameter(k, value=v) for k, v in params.items()])
             self.nodes.append(self.node)
@@ -162,16 +182,16 @@ def _at_goal(world: World, tol: float = 0.4, goal=None) -> bool:
     return math.hypot(b.x - gx, b.y - gy) <= tol
 
 
-def _assert_within_limits(cmds: np.ndarray) -> None:
+def _assert_within_limits(cmds: np.ndarray, profile=PROFILE) -> None:
     """Speeds within the profile; accelerations too, except into an exact zero: a stop
     (watchdog, e-stop, deadline) is the one change that is never limited (docs/ros.md)."""
     assert np.all(np.isfinite(cmds))
     v, w = cmds[:, 1], cmds[:, 2]
-    assert v.min() >= 0.0 and v.max() <= PROFILE.max_v + 1e-9
-    assert np.abs(w).max() <= PROFILE.max_omega + 1e-9
+    assert v.min() >= 0.0 and v.max() <= profile.max_v + 1e-9
+    assert np.abs(w).max() <= profile.max_omega + 1e-9
     limited = ~((v[1:] == 0.0) & (w[1:] == 0.0))
-    assert np.all(np.abs(np.diff(v))[limited] <= PROFILE.max_accel / RATE + 1e-9)
-    assert np.all(np.abs(np.diff(w))[limited] <= PROFILE.max_alpha / RATE + 1e-9)
+    assert np.all(np.abs(np.diff(v))[limited] <= profile.max_accel / RATE + 1e-9)
+    assert np.all(np.abs(np.diff(w))[limited] <= profile.max_alpha / RATE + 1e-9)
 
 
 def _people_along(world: World) -> tuple[np.ndarray, np.ndarray]:
@@ -182,37 +202,49 @@ def _people_along(world: World) -> tuple[np.ndarray, np.ndarray]:
     return H, people
 
 
-def _drive_to_goal(world: World) -> tuple[np.ndarray, np.ndarray]:
+def _drive_to_goal(world: World, profile=PROFILE) -> tuple[np.ndarray, np.ndarray]:
     """Send the goal, require arrival within limits; the robot's and people's tracks."""
+    s = world.node.settings
+    assert s.profile.name == profile.name and s.rate == RATE    # what the limits are checked at
     world.send_goal()
-    assert world.spin_until(lambda: world.node._goal is None, sim_timeout=45.0), \
-        "the robot did not reach the goal"
+    # 45 s, or twice the straight run at top speed for the slow ones (burger: 32 s at 0.22 m/s)
+    straight = math.dist(world.sc.start[:2], world.sc.goal) / profile.max_v
+    assert world.spin_until(lambda: world.node._goal is None,
+                            sim_timeout=max(45.0, 2.0 * straight)), \
+        f"the robot did not reach the goal: at {world.robot.base}, {world.status[-1:]}"
     assert _at_goal(world)
-    _assert_within_limits(world.commands())
+    _assert_within_limits(world.commands(), profile)
     return _people_along(world)
 
 
-@pytest.mark.parametrize("cmd_type", ["TwistStamped", "Twist"])
-def test_goes_around_a_high_cohesion_group(ctx, cmd_type):
-    world = World(ctx, "high_cohesion", cmd_type, SCENE_PARAMS)
+@pytest.mark.parametrize(("robot", "cmd_type"), SCENE_CASES)
+def test_goes_around_a_high_cohesion_group(ctx, robot, cmd_type):
+    profile = get_profile(robot)
+    world = World(ctx, "high_cohesion", cmd_type, _config(robot))
     try:
-        H, people = _drive_to_goal(world)
+        H, people = _drive_to_goal(world, profile)
         group = MultiPoint([tuple(p) for p in world.sc.positions]).convex_hull
-        contact = PROFILE.radius + 0.3
-        assert all(group.distance(Point(x, y)) > PROFILE.radius for _, x, y, _ in H)
+        contact = profile.radius + 0.3
+        assert all(group.distance(Point(x, y)) > profile.radius for _, x, y, _ in H)
         d = np.hypot(people[:, :, 0] - H[:, None, 1], people[:, :, 1] - H[:, None, 2])
         assert d.min() >= contact
-        modes = {v.get("mode") for _, v in world.status}
-        assert "avoid" in modes and "fallback" not in modes
+        # CoMet never falls back through the high-cohesion group (nor finds no way, nor does
+        # DWA freeze). "avoid" is allowed, no longer required: DWA's navigation function round
+        # the standing group takes the robot round it from the start, so at SPEC's inflation
+        # (0.5 m) the point p(phi) never enters the group's zone (>= 0.69 m from its hull on
+        # every profile) and CoMet's answer stays "free".
+        modes = {v.get("mode") for _, v in world.status} - {None}
+        assert modes <= {"free", "avoid"}, modes
     finally:
         world.close()
 
 
-@pytest.mark.parametrize("cmd_type", ["TwistStamped", "Twist"])
-def test_goes_through_a_low_cohesion_group(ctx, cmd_type):
-    world = World(ctx, "low_cohesion", cmd_type, SCENE_PARAMS)
+@pytest.mark.parametrize(("robot", "cmd_type"), SCENE_CASES)
+def test_goes_through_a_low_cohesion_group(ctx, robot, cmd_type):
+    profile = get_profile(robot)
+    world = World(ctx, "low_cohesion", cmd_type, _config(robot))
     try:
-        H, people = _drive_to_goal(world)
+        H, people = _drive_to_goal(world, profile)
         low = world.sc.groups["low"]
         # where the robot passes the pair, it is between the two members
         gap = people[:, low, :]                            # (T, 2, 2)
@@ -220,12 +252,12 @@ def test_goes_through_a_low_cohesion_group(ctx, cmd_type):
         y_lo, y_hi = sorted(gap[k, :, 1])
         assert y_lo < H[k, 2] < y_hi
         d = np.hypot(people[:, :, 0] - H[:, None, 1], people[:, :, 1] - H[:, None, 2])
-        assert d.min() > PROFILE.radius + 0.2              # no contact with any body
+        assert d.min() > profile.radius + 0.2              # no contact with any body
         high = world.sc.groups["high_left"] + world.sc.groups["high_right"]
         for g in (world.sc.groups["high_left"], world.sc.groups["high_right"]):
             hull = MultiPoint([tuple(p) for p in world.sc.positions[list(g)]]).convex_hull
             assert all(hull.distance(Point(x, y)) > 0.5 for _, x, y, _ in H)
-        assert d[:, high].min() >= PROFILE.radius + 0.3
+        assert d[:, high].min() >= profile.radius + 0.3
         modes = [v.get("mode") for _, v in world.status]
         assert "fallback" in modes
     finally:
@@ -326,7 +358,7 @@ def test_a_duplicated_pose_does_not_stop_the_robot(ctx):
     """Two detections of one standing person (one pose twice in every message) are one person:
     the robot drives past and reaches its goal (before, every command was zero: the planner
     refused two people at one spot)."""
-    world = World(ctx, "empty", node_params=SCENE_PARAMS, crowd_params={
+    world = World(ctx, "empty", node_params=_config("turtlebot4"), crowd_params={
         "scenario": "", "positions": [1.5, 1.0, 1.5, 1.0, 2.5, -1.2],
         "velocities": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]})
     try:

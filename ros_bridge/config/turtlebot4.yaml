@@ -24,13 +24,10 @@ comet_planner:
     max_deviation: 1.5708       # rad: CoMet looks ahead only
     person_radius: 0.3          # m
     comet:
-      # SPEC constants (comet_opt.params.CometParams); defaults unless listed.
+      # SPEC constants (comet_opt.core.params.CometParams): SPEC's defaults, t_h and the
+      # constraint spelled out. Inflation 0.5 m and sensing_x_min 0.5 m too: DWA's navigation
+      # function round standing people has no stall in front of a standing group (docs/ros.md).
       t_h: 1.0
-      # Robot radius + person radius + the DWA's 0.25 m social margin, rounded up: a CoMet
-      # tangent then keeps the DWA's margin, so the two layers agree (docs/ros.md).
-      inflation: 0.9
-      # Keep groups beside the robot in view while passing them (SPEC §4 default 0.5 m).
-      sensing_x_min: 0.0
       constraint: endpoint
     tracker:
       gate: 0.8                 # m

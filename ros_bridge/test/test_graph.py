@@ -24,7 +24,7 @@ def test_drives_stops_on_the_emergency_stop_and_resumes(ctx):
     crowd = FakeCrowd(context=ctx, parameter_overrides=_p(use_sim_time=True,
                                                           scenario="high_cohesion"))
     node = CometPlannerNode(context=ctx, parameter_overrides=_p(
-        use_sim_time=True, cmd_topic="/cmd_vel", **{"comet.inflation": 0.9}))
+        use_sim_time=True, cmd_topic="/cmd_vel"))
     tester = __import__("rclpy").create_node("tester", context=ctx)
     goal_pub = tester.create_publisher(PoseStamped, "goal_pose", 10)
     estop_pub = tester.create_publisher(Bool, "emergency_stop", 10)

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from comet_opt.core.params import CometParams
 from comet_opt_ros.settings import (
     PlannerNodeSettings,
     SettingsError,
@@ -67,6 +68,9 @@ def test_configs_load_and_validate(path):
     s = PlannerNodeSettings.from_parameters(flat)
     assert s.profile.name == flat["robot_profile"]
     assert s.cmd_stamped == (path.stem != "turtlebot2")
+    # SPEC's constants, no workaround (issue 12: the inflation 0.9 / sensing_x_min 0.0 that
+    # kept DWA + CoMet from stalling before DWA's navigation function are gone)
+    assert s.comet == CometParams()
     from comet_opt_ros.planner_node import build_planner
 
     assert hasattr(build_planner(s), "step")
