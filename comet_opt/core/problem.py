@@ -154,7 +154,7 @@ class Zone:
             object.__setattr__(self, "velocity", vel)
         pts.setflags(write=False)
         object.__setattr__(self, "polygon", pts)
-        hull = MultiPoint([tuple(p) for p in pts]).convex_hull
+        hull = MultiPoint(pts).convex_hull
         v = None
         if isinstance(hull, Polygon):
             hull = shapely.geometry.polygon.orient(hull, sign=1.0)

@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import Any
 
 import numpy as np
@@ -172,9 +172,16 @@ class ScenePlan:
 def wall_zones(walls: np.ndarray, inflation: float) -> list[Zone]:
     """Static walls as ``wall`` zones **[choice]**: each segment inflated into a rectangle by
     ``inflation`` (the robot radius), so that a deviation never points into a wall. Empty when
-    there are no walls."""
+    there are no walls. Walls do not move: the zones of the last few wall sets are kept
+    (zones are immutable), so a control loop builds them once."""
+    W = np.ascontiguousarray(np.asarray(walls, float).reshape(-1, 2, 2))
+    return list(_wall_zones(W.tobytes(), W.shape[0], float(inflation)))
+
+
+@lru_cache(maxsize=16)
+def _wall_zones(data: bytes, n: int, inflation: float) -> tuple[Zone, ...]:
     out = []
-    for a, b in np.asarray(walls, float).reshape(-1, 2, 2):
+    for a, b in np.frombuffer(data, float).reshape(n, 2, 2):
         d = b - a
         L = float(np.hypot(*d))
         if L <= 0:
@@ -184,7 +191,7 @@ def wall_zones(walls: np.ndarray, inflation: float) -> list[Zone]:
         e = d * inflation
         out.append(Zone(np.array([a - e + n, b + e + n, b + e - n, a - e - n]), None, "wall",
                         velocity=np.zeros(2)))
-    return out
+    return tuple(out)
 
 
 def cone_zones(robot: RobotState, radius: float, max_deviation: float) -> tuple[Zone, Zone]:

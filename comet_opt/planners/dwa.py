@@ -37,9 +37,9 @@ so that DWA and the ``ttc`` planner differ in their candidates only)::
   that reaches the goal counts by its arrival time), or the advance along the world direction
   a deviation layer asks for. The distance to the goal is the navigation function round the
   people standing and the walls (:mod:`comet_opt.planners.navigation`; Brock and Khatib's
-  global DWA uses the same idea on a grid). It removes the local minimum that stopped the former DWA in
-  front of a standing group: there, standing still was "conflict-free" and cheapest, while now
-  it scores no progress and any arc round the group scores some;
+  global DWA uses the same idea on a grid). It removes the local minimum that stopped the
+  former DWA in front of a standing group: there, standing still was "conflict-free" and
+  cheapest, while now it scores no progress and any arc round the group scores some;
 * ttc (s): the time to the first predicted contact within the social margin (the contact
   margin for CoMet's relaxed group), ``inf`` when none within the horizon;
 * clearance (m): the smallest predicted gap to a (not relaxed) person, a soft social term;
@@ -356,7 +356,8 @@ def window_admissible(obs: Observation, limits: RobotProfile, config: DWAConfig 
     times = config.rollout_times(limits)
     X, Y, _ = predict_trajectories(r.position[0], r.position[1], r.heading, V, W, times)
     return bool(calc_admissible(_step_speeds(V, obs, limits), calc_free_distance(
-        V, times, _static_gaps(X, Y, obs, limits, person_radius)), limits, obs.dt).any())
+        V, times, _static_gaps(X, Y, obs, limits, person_radius, config.sim_dt)), limits,
+        obs.dt).any())
 
 
 def _step_speeds(V: np.ndarray, obs: Observation, limits: RobotProfile) -> np.ndarray:
@@ -368,15 +369,31 @@ def _step_speeds(V: np.ndarray, obs: Observation, limits: RobotProfile) -> np.nd
 
 
 def _static_gaps(X: np.ndarray, Y: np.ndarray, obs: Observation, limits: RobotProfile,
-                 person_radius: float) -> np.ndarray:
-    """Smallest gap (m) to bodies at their current positions and to walls, ``(S, K)``."""
+                 person_radius: float, step: float) -> np.ndarray:
+    """Smallest gap (m) to bodies at their current positions and to walls, ``(S, K)``, for
+    the braking test (:func:`calc_admissible`) of rollouts sampled every ``step`` (s).
+
+    Bodies and walls farther than the longest braking distance plus one rollout step from the
+    robot are left out: the free distance to them exceeds what any candidate needs, so the
+    test's answer is the same (the free distance itself may differ; it is used only there).
+    """
     g = np.full(X.shape, np.inf)
+    x0 = np.asarray(obs.robot.position, float)
+    top = max(limits.max_v, limits.max_reverse)
+    reach = top * obs.dt + top * top / (2.0 * limits.max_accel) + top * step + 1e-6
     if obs.people:
         P = np.array([p.position for p in obs.people])
         contact = limits.radius + person_radii(obs.people, person_radius)
-        g = calc_people_gaps(X, Y, P[None], contact).min(axis=2)
+        near = np.hypot(P[:, 0] - x0[0], P[:, 1] - x0[1]) - contact < reach
+        if near.any():
+            g = calc_people_gaps(X, Y, P[near][None], contact[near]).min(axis=2)
     if obs.walls.size:
-        g = np.minimum(g, calc_wall_gaps(X, Y, obs.walls, limits.radius))
+        W = np.asarray(obs.walls, float).reshape(-1, 2, 2)
+        here = (np.array([[x0[0]]]), np.array([[x0[1]]]))
+        keep = [k for k in range(W.shape[0])
+                if calc_wall_gaps(*here, W[k:k + 1], limits.radius)[0, 0] < reach]
+        if keep:
+            g = np.minimum(g, calc_wall_gaps(X, Y, W[keep], limits.radius))
     return g
 
 
@@ -430,7 +447,7 @@ def dwa_control(obs: Observation, limits: RobotProfile, config: DWAConfig,
     x0, y0 = float(r.position[0]), float(r.position[1])
     X, Y, TH = predict_trajectories(x0, y0, r.heading, V, W, times)
     ok = calc_admissible(_step_speeds(V, obs, limits), calc_free_distance(V, times, _static_gaps(
-        X, Y, obs, limits, person_radius)), limits, obs.dt)
+        X, Y, obs, limits, person_radius, config.sim_dt)), limits, obs.dt)
     # score along the rollout from t = 0 with the shared functions (module docstring)
     n = len(obs.people)
     t0 = np.concatenate([[0.0], times])
