@@ -3,8 +3,11 @@
 Built in (CrowdNav's ``policy/`` style): ``dwa`` (:mod:`.dwa`, the baseline),
 ``dwa-frozone`` (:mod:`.frozone_dwa`) and ``dwa-comet`` (:mod:`.comet_dwa`): DWA steered by
 Frozone's or CoMet's deviation through the shared layer of :mod:`.steering` (the paper's
-Table III), and ``mpc-comet`` (:mod:`.mpc_comet`: the unicycle MPC of
-:mod:`comet_opt.solvers.mpc` with CoMet's zones). Add your own with :func:`register_planner`.
+Table III), ``mpc-comet`` (:mod:`.mpc_comet`: the unicycle MPC of :mod:`comet_opt.solvers.mpc`
+with CoMet's zones), and ``ttc`` (:mod:`.ttc`: a time-to-collision target sampler, the base
+planner that does not collide) with the same two layers as ``ttc-frozone`` (:mod:`.ttc_frozone`)
+and ``ttc-comet`` (:mod:`.ttc_comet`). Both base planners measure progress with the navigation
+function of :mod:`.navigation`. Add your own with :func:`register_planner`.
 """
 
 from comet_opt.core.planning import Command, KnownGroup, Observation, Planner
