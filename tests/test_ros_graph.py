@@ -209,8 +209,9 @@ def _drive_to_goal(world: World, profile=PROFILE) -> tuple[np.ndarray, np.ndarra
     world.send_goal()
     # 45 s, or twice the straight run at top speed for the slow ones (burger: 32 s at 0.22 m/s)
     straight = math.dist(world.sc.start[:2], world.sc.goal) / profile.max_v
+    # the wall-clock guard is generous: a loaded machine slows the simulated clock, not the test
     assert world.spin_until(lambda: world.node._goal is None,
-                            sim_timeout=max(45.0, 2.0 * straight)), \
+                            sim_timeout=max(45.0, 2.0 * straight), wall_timeout=90.0), \
         f"the robot did not reach the goal: at {world.robot.base}, {world.status[-1:]}"
     assert _at_goal(world)
     _assert_within_limits(world.commands(), profile)
