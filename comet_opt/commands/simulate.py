@@ -112,7 +112,7 @@ def _settings(args) -> dict:
 def check_arguments(args) -> None:
     """Checks made before any work (issue 13): the seed and the folder that will hold
     ``--out`` (created and probed for writing, so that an unwritable ``--out`` fails now, not
-    after the sweep; ``--out`` itself is written atomically by :class:`_Outputs`)."""
+    after the sweep; ``--out`` itself is written atomically by :func:`_outputs`)."""
     from comet_opt.core.files import check_output_dir
 
     if args.seed < 0:
@@ -153,48 +153,24 @@ def parse_planner_options(items, planners) -> dict[str, dict[str, str]]:
     return out
 
 
-class _Outputs:
-    """The output folder written atomically: everything goes to a temporary folder beside
-    ``--out`` and is moved into place at the end, so an interrupted run (Ctrl-C during the
-    figures) leaves the previous run's outputs as they were."""
+def _outputs(out: Path, overwrite: bool, resume: bool):
+    """The output folder, written atomically (:class:`~comet_opt.core.files.AtomicDir`), so an
+    interrupted run (Ctrl-C during the figures) leaves the previous run's outputs as they
+    were."""
+    from comet_opt.core.files import AtomicDir
 
-    def __init__(self, out: Path, overwrite: bool, resume: bool) -> None:
-        import tempfile
-
-        self.out = out
-        if out.exists() and not (overwrite or resume):
-            raise UsageError(f"--out: {out} exists (pass --overwrite to replace it or "
-                             "--resume to continue it)")
-        if out.exists() and not out.is_dir():
-            raise UsageError(f"--out: {out} is not a directory")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-        self.tmp.chmod(0o755)
-
-    def commit(self) -> None:
-        import shutil
-        import tempfile
-
-        old = None
-        if self.out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.", suffix=".old",
-                                        dir=self.out.parent))
-            old.rmdir()
-            self.out.rename(old)
-        self.tmp.rename(self.out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-
-    def discard(self) -> None:
-        import shutil
-
-        shutil.rmtree(self.tmp, ignore_errors=True)
+    if out.exists() and not (overwrite or resume):
+        raise UsageError(f"--out: {out} exists (pass --overwrite to replace it or "
+                         "--resume to continue it)")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {out} is not a directory")
+    return AtomicDir(out)
 
 
 def run(args) -> int:
     out = Path(args.out)
     prepared = _prepare(args)                    # every argument checked before any output
-    outputs = _Outputs(out, args.overwrite, args.resume)
+    outputs = _outputs(out, args.overwrite, args.resume)
     try:
         rc = _run(args, prepared, outputs.tmp, out if args.resume and out.exists() else None)
         outputs.commit()

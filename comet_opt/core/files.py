@@ -9,6 +9,8 @@ The one place where comet-opt touches the file system for its inputs and outputs
 * :func:`atomic_write` writes a file beside its target and renames it into place, mode
   ``0644`` (readable by all, like any output of a command), so a reader never sees half a
   file; :func:`write_json` and :func:`write_text` are its JSON and text forms;
+* :class:`AtomicDir`: a whole output folder written the same way (a temporary folder beside
+  it, renamed into place at the end);
 * :func:`check_output_dir` / :func:`check_output_file`: commands call them on ``--out`` (and
   friends) *before* computing, so an unwritable destination is an input error, not a
   failure after the work.
@@ -28,7 +30,7 @@ from typing import Any
 from .errors import InputError, UsageError
 
 __all__ = ["FILE_MODE", "read_bounded", "json_text", "atomic_write", "write_json",
-           "write_text", "check_output_dir", "check_output_file"]
+           "write_text", "AtomicDir", "check_output_dir", "check_output_file"]
 
 #: Mode of every file comet-opt writes (before the umask applies).
 FILE_MODE = 0o644
@@ -126,6 +128,40 @@ def atomic_write(path: str | os.PathLike, content: str | bytes | Callable[[str],
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+class AtomicDir:
+    """An output folder written atomically: the files go to :attr:`tmp`, a temporary folder
+    beside ``out``, which :meth:`commit` renames into place (replacing a previous ``out``) and
+    :meth:`discard` removes, so an interrupted command leaves the previous outputs as they
+    were. Whether an existing ``out`` may be replaced is the caller's check."""
+
+    def __init__(self, out: str | os.PathLike) -> None:
+        self.out = Path(out)
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.", suffix=".tmp",
+                                         dir=self.out.parent))
+        self.tmp.chmod(0o755)
+
+    def commit(self) -> None:
+        """Move :attr:`tmp` into place as ``out``."""
+        import shutil
+
+        old = None
+        if self.out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.", suffix=".old",
+                                        dir=self.out.parent))
+            old.rmdir()
+            self.out.rename(old)
+        self.tmp.rename(self.out)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+    def discard(self) -> None:
+        """Remove :attr:`tmp` and everything written to it."""
+        import shutil
+
+        shutil.rmtree(self.tmp, ignore_errors=True)
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:

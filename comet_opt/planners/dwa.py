@@ -69,6 +69,7 @@ from .ttc import (
     person_radii,
     standing_navigation,
 )
+from .ttc import predict_people_along as predict_people  # one constant-velocity prediction
 
 #: Speed (m/s) below which a person stands (SPEC §2's ``static_speed`` default).
 STATIC_SPEED = 0.1
@@ -260,14 +261,6 @@ def predict_trajectories(x: float, y: float, theta: float, V: np.ndarray, W: np.
     Y = np.where(small, y + V * t * math.sin(theta),
                  y - V / Ws * (np.cos(TH) - math.cos(theta)))
     return X, Y, TH
-
-
-def predict_people(positions: np.ndarray, velocities: np.ndarray, times: np.ndarray
-                   ) -> np.ndarray:
-    """Constant-velocity prediction ``p_i + v_i t_k``, shape ``(K, N, 2)`` (m)."""
-    P = np.asarray(positions, float).reshape(-1, 2)
-    Vp = np.asarray(velocities, float).reshape(-1, 2)
-    return P[None] + Vp[None] * np.asarray(times, float)[:, None, None]
 
 
 def calc_people_gaps(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,

@@ -38,11 +38,9 @@ import math
 import os
 import random
 import re
-import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from collections import Counter
 from collections.abc import Mapping, MutableMapping, Sequence
@@ -453,32 +451,15 @@ def _ros_value(value: Any) -> str:
 
 
 # -- outputs -----------------------------------------------------------------------------------
-class _Outputs:
-    """``--out`` written atomically: a temporary folder beside it, moved into place."""
+def _outputs(out: Path, overwrite: bool):
+    """``--out`` written atomically (:class:`~comet_opt.core.files.AtomicDir`)."""
+    from comet_opt.core.files import AtomicDir
 
-    def __init__(self, out: Path, overwrite: bool) -> None:
-        if out.exists() and not overwrite:
-            raise ReplayError(f"--out: {out} exists (pass --overwrite to replace it)")
-        if out.exists() and not out.is_dir():
-            raise ReplayError(f"--out: {out} is not a directory")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        self.out = out
-        self.tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
-        self.tmp.chmod(0o755)
-
-    def commit(self) -> None:
-        old = None
-        if self.out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{self.out.name}.", suffix=".old",
-                                        dir=self.out.parent))
-            old.rmdir()
-            self.out.rename(old)
-        self.tmp.rename(self.out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-
-    def discard(self) -> None:
-        shutil.rmtree(self.tmp, ignore_errors=True)
+    if out.exists() and not overwrite:
+        raise ReplayError(f"--out: {out} exists (pass --overwrite to replace it)")
+    if out.exists() and not out.is_dir():
+        raise ReplayError(f"--out: {out} is not a directory")
+    return AtomicDir(out)
 
 
 _QOS = ("- history: 1\n  depth: 10\n  reliability: {reliability}\n  durability: 2\n"
@@ -1050,7 +1031,7 @@ def _run(args, prog: str) -> int:
 
         crowd = crowd_from_sequence(args.sequence, args.seed, data_dir(args),
                                     args.people_rate, args.duration, args.goal, args.start)
-    outputs = _Outputs(Path(args.out), args.overwrite)
+    outputs = _outputs(Path(args.out), args.overwrite)
     notes += loopback_environment()
     for note in notes:
         print(f"{prog}: {note}")
