@@ -2,8 +2,11 @@
 
     python benchmarks/ablation_navigation.py                 # seeds 1000-1049, 30 and 50 people
     python benchmarks/ablation_navigation.py --trials 100 --peds 50 --jobs 2
+    python benchmarks/ablation_navigation.py --planner ttc-comet --variants "ttc (all terms)" \
+        "hard speed cap (a deviation layer's slow-down)"
 
-Each row is the ``ttc`` planner with one term taken out or changed (``--planner-option``
+Each row is the ``ttc`` planner (``--planner``: or one of the sampler under a deviation layer,
+``ttc-comet``, ``ttc-frozone``) with one term taken out or changed (``--planner-option``
 values of :class:`comet_opt.planners.ttc.TTCSettings`), run on the corridor with the tuning
 seeds ``1000 ..`` (never the evaluation seeds 0-99 of Table III) and judged by the
 environment (``comet_opt.evaluation.metrics``). Printed: collision, at-fault collision,
@@ -31,6 +34,10 @@ VARIANTS = {
     "progress weight 3": {"progress_weight": 3.0},
     "straight-line distance (no navigation function)": {"navigation": False},
     "no social margin from standing people": {"social_margin": 0.05},
+    "people walk through walls (no wall-aware prediction)": {"predict_walls": False},
+    "previous target not kept": {"keep_target": False},
+    "no at-fault term": {"fault_weight": 0.0},
+    "hard speed cap (a deviation layer's slow-down)": {"cap_evasion": False},
 }
 RATES = ("collision", "collision_at_fault", "success", "success_collision_free", "frozen")
 
@@ -41,6 +48,8 @@ def main() -> int:
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--seed", type=int, default=1000, help="first tuning seed (default 1000)")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--planner", default="ttc", choices=("ttc", "ttc-comet", "ttc-frozone"),
+                    help="the sampler alone (default) or under a deviation layer")
     ap.add_argument("--variants", nargs="*", default=None,
                     help="run only these variants (names as printed)")
     ap.add_argument("--out", default="out/ablation")
@@ -48,11 +57,14 @@ def main() -> int:
     if args.seed < 100:
         ap.error("--seed: the ablation runs on tuning seeds, outside Table III's 0-99")
     names = args.variants or list(VARIANTS)
+    unknown = [n for n in names if n not in VARIANTS]
+    if unknown:
+        ap.error(f"--variants: unknown {unknown}; choose from {list(VARIANTS)}")
     rows, table = [], []
     for name in names:
-        config = EvalConfig(options={"ttc": {"ttc": VARIANTS[name]}})
-        got, _ = run_sweep(sweep_specs("corridor", args.peds, ["ttc"], args.trials, args.seed),
-                           config, jobs=args.jobs)
+        config = EvalConfig(options={args.planner: {"ttc": VARIANTS[name]}})
+        got, _ = run_sweep(sweep_specs("corridor", args.peds, [args.planner], args.trials,
+                                       args.seed), config, jobs=args.jobs)
         for r in got:
             r["variant"] = name
         rows += got
@@ -68,7 +80,7 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     write_csv(rows, out / "ablation.csv")
     (out / "ablation.json").write_text(json.dumps(table, indent=1) + "\n")
-    print(f"ttc ablation, corridor, seeds {args.seed}-{args.seed + args.trials - 1} "
+    print(f"{args.planner} ablation, corridor, seeds {args.seed}-{args.seed + args.trials - 1} "
           f"(tuning seeds), Wilson 95 % intervals")
     print("| variant | people | collision | at fault | success | collision-free success "
           "| halted | deviation (deg) |")

@@ -23,12 +23,14 @@ from comet_opt.planners.ttc import (
     TTCSettings,
     calc_horizon,
     calc_time_to_collision,
+    predict_people_along,
     sample_targets,
     track_targets,
     ttc_control,
 )
 from comet_opt.simulation import run_trial
-from comet_opt.simulation.scenario import LinearCrowd, Scenario
+from comet_opt.simulation.crowd import linear_state
+from comet_opt.simulation.scenario import LinearCrowd, Scenario, corridor
 
 TB2 = get_profile("turtlebot2")
 LIMITS = TB2
@@ -150,6 +152,90 @@ def test_time_to_collision_interpolates_the_first_crossing():
     np.testing.assert_allclose(calc_time_to_collision(g, t), [1.5, np.inf, 0.0])
 
 
+def test_prediction_keeps_people_and_groups_off_the_walls():
+    # the corridor's walkers (groups keep formation and turn when their first member meets a
+    # wall): over the horizon the wall-aware prediction is the crowd's own future, the straight
+    # one runs through the walls
+    sc = corridor(50, 7)
+    crowd = sc.crowd
+    t = np.arange(0.0, 10.01, 0.2)
+    P0, V0 = linear_state(crowd, 0.0)
+    truth = np.stack([linear_state(crowd, tk)[0] for tk in t])              # (K+1, N, 2)
+    label = {i: g for g, grp in enumerate(crowd.known_groups()) for i in grp.ids}
+    group_of = np.array([label.get(int(i), -1) for i in crowd.ids])
+    pred = predict_people_along(P0, V0, t, sc.walls, 0.3, group_of)
+    straight = predict_people_along(P0, V0, t)
+    x0, x1 = crowd.x_range
+    stays = (P0[:, 0] + V0[:, 0] * t[-1] > x0) & (P0[:, 0] + V0[:, 0] * t[-1] < x1)  # no wrap
+    assert stays.sum() > 20
+    np.testing.assert_allclose(pred[:, stays], truth[:, stays], atol=1e-6)
+    half = sc.walls[1, 0, 1]
+    assert np.all(np.abs(pred[..., 1]) <= half - 0.3 + 1e-9)
+    assert np.any(np.abs(straight[..., 1]) > half)          # the scene has people bouncing
+    alone = predict_people_along(P0, V0, t, sc.walls, 0.3)  # and groups turning together
+    assert np.any(np.abs(alone[:, stays] - truth[:, stays]) > 0.1)
+    # nobody moves faster than they walk; without walls it is the straight line
+    step = np.hypot(*np.diff(pred, axis=0).T)                               # (N, K)
+    assert np.all(step <= 0.2 * np.hypot(*V0.T)[:, None] + 1e-9)
+    np.testing.assert_array_equal(predict_people_along(P0, V0, t, np.zeros((0, 2, 2))),
+                                  straight)
+
+
+def test_at_fault_term_turns_the_robot_away_from_a_line_it_cannot_pass():
+    # a line of walkers across a 3 m corridor, 4 m ahead: every way forward drives into it;
+    # with the at-fault term the robot turns away instead (contact, if any, as a walk-in)
+    walls = np.array([[[-20.0, -1.5], [30.0, -1.5]], [[-20.0, 1.5], [30.0, 1.5]]])
+    P = np.array([[4.0, -1.0], [4.0, 0.0], [4.0, 1.0]])
+    V = np.tile([-1.0, 0.0], (3, 1))
+    goal = np.array([18.0, 0.0])
+    got = {}
+    for fw in (0.0, 3.0):
+        _, _, info = ttc_control(0.0, 0.0, 0.0, 0.5, 0.0, TB2, P, V, np.full(3, 0.3), walls,
+                                 goal, 0.2, TTCSettings(fault_weight=fw))
+        got[fw] = info
+    assert math.isfinite(got[0.0]["ttc"]) and got[0.0]["target"][1] == pytest.approx(0.7)
+    assert got[3.0]["ttc"] == math.inf
+    assert math.cos(got[3.0]["target"][0]) < 0.0                  # heading back, away from it
+
+
+def test_slow_down_gives_way_when_every_slow_target_is_caught():
+    # under a deviation layer's speed cap (CoMet's "infeasible": slow down) a faster walker
+    # closes from behind in a narrow corridor: the hard cap is caught, the soft one speeds up;
+    # alone, both keep to the cap
+    walls = np.array([[[-20.0, -0.75], [30.0, -0.75]], [[-20.0, 0.75], [30.0, 0.75]]])
+    goal = np.array([18.0, 0.0])
+    none = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
+    behind = (np.array([[-1.6, 0.0]]), np.array([[0.9, 0.0]]), np.array([0.3]))
+    for soft in (False, True):
+        s = TTCSettings(cap_evasion=soft)
+        _, _, alone = ttc_control(0.0, 0.0, 0.0, 0.35, 0.0, TB2, *none, walls, goal, 0.2, s,
+                                  speed_cap=0.35)
+        assert alone["target"][1] <= 0.35 + 1e-12
+        v, _, caught = ttc_control(0.0, 0.0, 0.0, 0.35, 0.0, TB2, *behind, walls, goal, 0.2,
+                                   s, speed_cap=0.35)
+        if soft:
+            assert caught["ttc"] == math.inf and v > 0.35
+        else:
+            assert math.isfinite(caught["ttc"]) and v <= 0.35 + 1e-12
+
+
+def test_the_previous_target_is_tried_again():
+    sc = _scene([[6.0, 0.8]], [[-0.5, 0.0]])
+    planner = _planner("ttc")
+    seen = []
+
+    def record(k, obs, cmd, pl):
+        seen.append(dict(pl.last_info))
+
+    run_trial(sc, planner, LIMITS, record=record)
+    first, later = seen[0]["candidates"], seen[1]["candidates"]
+    assert later == first + 1
+    alone = _planner("ttc", ttc=TTCSettings(keep_target=False))
+    seen.clear()
+    run_trial(sc, alone, LIMITS, record=record)
+    assert seen[1]["candidates"] == seen[0]["candidates"]
+
+
 def test_commands_stay_within_one_period_of_the_limits():
     rng = np.random.default_rng(11)
     walls = np.array([[[-20.0, -4.0], [30.0, -4.0]], [[-20.0, 4.0], [30.0, 4.0]]])
@@ -165,7 +251,7 @@ def test_commands_stay_within_one_period_of_the_limits():
         assert 0.0 <= vc <= TB2.max_v + 1e-12 and abs(wc) <= TB2.max_omega + 1e-12
         assert abs(vc - v) <= TB2.max_accel * 0.2 + 1e-9
         assert abs(wc - w) <= TB2.max_alpha * 0.2 + 1e-9
-        if cap is not None:
+        if cap is not None and info["ttc"] == math.inf:   # evading may exceed the cap
             assert vc <= max(cap, v - TB2.max_accel * 0.2) + 1e-9
         assert info["horizon"] >= 3.8 and info["mode"] in ("free", "evade", "wall")
 

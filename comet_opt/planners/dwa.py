@@ -196,7 +196,7 @@ class DWAConfig:
                            social_margin=self.social_margin,
                            contact_margin=self.contact_margin,
                            clearance_margin=self.clearance_margin,
-                           walls_hard=False)
+                           walls_hard=False, fault_weight=0.0)
 
 
 def calc_dynamic_window(v: float, w: float, limits: RobotProfile, dt: float

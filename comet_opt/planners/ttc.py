@@ -12,8 +12,10 @@ straight run at a chosen speed (or a stop), and the fan reaches every place the 
 after the horizon.
 
 People are predicted at constant velocity (nothing else is known about the crowd), those the
-sensor sees (the simulator passes the people within its 7 m range). For every rollout the
-planner measures (:func:`calc_rollout_costs`)
+sensor sees (the simulator passes the people within its 7 m range), except that nobody walks
+through a wall: a predicted path that meets one turns off it at the same speed, a known group
+all together (``predict_walls``, :func:`predict_people_along`). For every rollout the planner
+measures (:func:`calc_rollout_costs`)
 
 * the **time to collision** ``ttc`` (s): the first time the robot's disc comes within a margin
   of a predicted person's disc (``contact_margin`` 5 cm for people walking, who do not react
@@ -30,14 +32,21 @@ planner measures (:func:`calc_rollout_costs`)
   (:mod:`comet_opt.planners.navigation`: without it a robot with a short horizon stalls in
   front of a standing group); or the advance along a world ``direction`` when a deviation
   layer steers the planner;
+* the **time to an at-fault contact** ``t_fault`` (s): the first predicted contact at which the
+  robot drives into the person (faster than ``fault_speed``, with a velocity component towards
+  them; SPEC §7), ``inf`` when none;
 * the **wall gap** (m): walls are hard: a rollout whose disc comes within ``wall_margin`` of a
   wall is discarded (only when every rollout does is the one keeping farthest from the walls
   taken);
 
 and takes the rollout of least (:func:`calc_costs`) ::
 
-    progress_weight (1 - progress / (max_v T)) + ttc_weight / ttc
+    progress_weight (1 - progress / (max_v T)) + ttc_weight / ttc + fault_weight / t_fault
         + clearance_weight (max(0, clearance_margin - clearance) / clearance_margin)^2
+
+The previous step's chosen target is always among the candidates (``keep_target``), and a
+deviation layer's speed cap gives way when every slower target meets someone
+(``cap_evasion``).
 
 The **horizon** ``T`` is derived from the profile (:func:`calc_horizon`): the time to brake from
 top speed (``max_v / max_accel``) plus a ``reaction_time``, never below ``min_horizon``: what
@@ -72,7 +81,8 @@ __all__ = ["TTCSettings", "TTCPlanner", "PredictedScene", "calc_horizon", "sampl
            "track_targets", "predict_people_along", "calc_reach", "calc_person_gap_minima",
            "calc_wall_gaps", "calc_time_to_collision", "calc_arrival",
            "calc_goal_progress", "calc_costs", "calc_rollout_costs", "ttc_control",
-           "ttc_observation_control", "standing_navigation", "person_radii", "TTCOptions"]
+           "ttc_observation_control", "standing_navigation", "person_radii", "group_labels",
+           "TTCOptions"]
 
 
 @dataclass(frozen=True)
@@ -122,6 +132,26 @@ class TTCSettings:
         the walls and whose braking test keeps it off them).
     progress_weight, ttc_weight, clearance_weight : float
         Cost weights (>= 0; ``ttc_weight`` in s, the others dimensionless).
+    fault_weight : float
+        Weight (s, >= 0) of ``1 / t_fault``, ``t_fault`` being the first predicted contact at
+        which the robot drives into someone (faster than ``fault_speed`` (m/s, >= 0), with a
+        velocity component towards them; SPEC §7's at-fault contact): where every rollout
+        meets someone, the one in which the robot is stopped or moving away when it happens
+        costs less (0: off, the ablation).
+    predict_walls : bool
+        People are predicted at constant velocity except that nobody walks through a wall: a
+        predicted path that meets one turns off it specularly at the same speed, and the
+        members of a known group (``Observation.groups``) turn together, when the first of
+        them meets the wall (:func:`predict_people_along`). False: straight through (the
+        ablation).
+    keep_target : bool
+        The previous step's chosen target is tried again (the fan of headings turns with the
+        goal's bearing, so without it the plan followed so far may be missing from the next
+        fan and a narrow gap it was threading is lost).
+    cap_evasion : bool
+        Under a deviation layer's ``speed_cap`` (CoMet's ``infeasible`` mode: slow down), faster
+        targets are tried too and taken only when every slower one meets someone: slowing
+        down never costs the robot its way out of a collision. False: the cap is hard.
     goal_tolerance : float
         A rollout within this distance (m) of the goal has arrived (SPEC §7's success
         distance): it is scored by its arrival time, and what follows is not checked.
@@ -147,6 +177,11 @@ class TTCSettings:
     progress_weight: float = 2.0
     ttc_weight: float = 3.0
     clearance_weight: float = 1.0
+    fault_weight: float = 3.0
+    fault_speed: float = 0.05
+    predict_walls: bool = True
+    keep_target: bool = True
+    cap_evasion: bool = True
     goal_tolerance: float = 0.3
     navigation: bool = True
 
@@ -178,7 +213,8 @@ class TTCSettings:
             raise ParamsError(f"ttc.horizon: must be a finite number > 0 or None, got "
                               f"{self.horizon!r}")
         for name in ("reaction_time", "contact_margin", "social_margin", "wall_margin",
-                     "progress_weight", "ttc_weight", "clearance_weight"):
+                     "progress_weight", "ttc_weight", "clearance_weight", "fault_weight",
+                     "fault_speed"):
             val = getattr(self, name)
             if isinstance(val, bool) or not (isinstance(val, (int, float))
                                              and math.isfinite(val) and val >= 0):
@@ -311,12 +347,64 @@ def track_targets(x, y, heading, v, omega, psi: np.ndarray, u: np.ndarray,
     return X, Y, TH, V, W
 
 
-def predict_people_along(positions: np.ndarray, velocities: np.ndarray, times: np.ndarray
-                         ) -> np.ndarray:
-    """Constant-velocity prediction ``p_i + v_i t_k`` (m), shape ``(K + 1, N, 2)``."""
+def predict_people_along(positions: np.ndarray, velocities: np.ndarray, times: np.ndarray,
+                         walls: np.ndarray | None = None, radii: np.ndarray | float = 0.3,
+                         group_of: np.ndarray | None = None, bounces: int = 2) -> np.ndarray:
+    """Constant-velocity prediction ``p_i + v_i t_k`` (m), shape ``(K + 1, N, 2)``.
+
+    With ``walls`` (``(M, 2, 2)`` segments): nobody walks through a wall; a person whose
+    straight path meets a wall (their disc of ``radii`` touching it) keeps their speed and turns
+    off it specularly, at most ``bounces`` times within ``times``.
+    """
     P = np.asarray(positions, float).reshape(-1, 2)
     Vp = np.asarray(velocities, float).reshape(-1, 2)
-    return P[None] + Vp[None] * np.asarray(times, float)[:, None, None]
+    t = np.asarray(times, float)
+    out = P[None] + Vp[None] * t[:, None, None]
+    if walls is None or P.shape[0] == 0:
+        return out
+    W = np.asarray(walls, float).reshape(-1, 2, 2)
+    if W.shape[0] == 0:
+        return out
+    r = np.broadcast_to(np.asarray(radii, float), (P.shape[0],))
+    a, b = W[:, 0], W[:, 1]                                      # (M, 2)
+    d = b - a
+    L = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
+    u = d / L[:, None]
+    n = np.stack([-u[:, 1], u[:, 0]], axis=1)                    # (M, 2) unit normals
+    p0, v0, t0 = P.copy(), Vp.copy(), np.zeros(P.shape[0])       # current leg's start
+    for _ in range(bounces):
+        rel = p0[:, None, :] - a[None]                           # (N, M, 2)
+        side = np.einsum("nmk,mk->nm", rel, n)                   # signed distance (m)
+        sgn = np.where(side >= 0.0, 1.0, -1.0)
+        vn = np.einsum("nk,mk->nm", v0, n) * sgn                 # towards the wall: < 0
+        gap = np.abs(side) - r[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            th = np.where((vn < -1e-9) & (gap >= 0.0), gap / -vn, np.inf)
+        hit = p0[:, None, :] + v0[:, None, :] * np.where(np.isfinite(th), th, 0.0)[..., None]
+        along = np.einsum("nmk,mk->nm", hit - a[None], u)
+        th = np.where((along >= 0.0) & (along <= L[None]), th, np.inf)
+        j = np.argmin(th, axis=1)
+        tj = th[np.arange(P.shape[0]), j] + t0                   # absolute time of the bounce
+        if group_of is not None:      # a group turns together, when its first member meets a wall
+            for g in np.unique(group_of[group_of >= 0]):
+                m = np.flatnonzero(group_of == g)
+                first = m[np.argmin(tj[m])]
+                tj[m], j[m] = tj[first], j[first]
+        ok = tj < t[-1]
+        if not ok.any():
+            break
+        tj = np.where(ok, tj, t0)
+        nj = n[j]
+        ph = p0 + v0 * (tj - t0)[:, None]
+        v1 = v0 - 2.0 * np.sum(v0 * nj, axis=1)[:, None] * nj
+        late = ok[None, :] & (t[:, None] > tj[None, :])          # (K+1, N)
+        leg = ph[None] + v1[None] * (t[:, None] - tj[None, :])[..., None]
+        out = np.where(late[..., None], leg, out)
+        p0 = np.where(ok[:, None], ph, p0)
+        v0 = np.where(ok[:, None], v1, v0)
+        t0 = np.where(ok, tj, t0)
+        p0 = p0 + 1e-9 * np.where(ok[:, None], v0, 0.0)          # off the wall
+    return out
 
 
 def calc_reach(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
@@ -326,13 +414,17 @@ def calc_reach(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
 
 def calc_person_gap_minima(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
                            thr: np.ndarray, contact: np.ndarray, keep: np.ndarray,
-                           clearance_margin: float) -> tuple[np.ndarray, np.ndarray]:
+                           clearance_margin: float, motion=None
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The smallest gaps to the predicted people at every rollout sample, shape ``(S, K+1)``.
 
     ``G``: ``min_j (d_j^2 - thr_j^2) / (2 thr_j)``, which has the sign of ``d_j - thr_j`` (a
     person within ``thr_j`` (m) of the robot's centre) and equals the smallest such gap to
     first order: what :func:`calc_time_to_collision` needs. ``C``: ``min_j d_j - contact_j``
-    over the people in ``keep`` (the clearance), ``inf`` beyond ``clearance_margin``.
+    over the people in ``keep`` (the clearance), ``inf`` beyond ``clearance_margin``. ``F``
+    (None without ``motion``): ``G`` over the samples at which the robot drives into the
+    person, ``motion = (vx, vy, moving)`` being the robot's velocity (m/s) and a mask of the
+    samples at which it counts as moving, each ``(S, K + 1)``.
 
     People who cannot come within reach of any rollout at any sample (their distance to the
     start minus :func:`calc_reach` stays beyond both thresholds) change neither and are
@@ -351,12 +443,21 @@ def calc_person_gap_minima(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
     relevant = np.flatnonzero((lower < need[None, :]).any(axis=0))
     c_keep = contact[keep]
     same = c_keep.size > 0 and np.ptp(c_keep) <= 1e-12
+    F = None
+    if motion is not None:
+        F = np.full((S, K1), np.inf)
+        VC, VS, moving = motion
     for j in relevant:
         dx = X - predicted[None, :, j, 0]
         dy = Y - predicted[None, :, j, 1]
         d2 = dx * dx + dy * dy
         t = float(thr[j])
-        np.minimum(G, (d2 - t * t) * (0.5 / t), out=G)
+        g = (d2 - t * t) * (0.5 / t)
+        np.minimum(G, g, out=G)
+        if F is not None:
+            # the robot drives into j: moving, with a velocity component towards j
+            towards = moving & ((VC * dx + VS * dy) < 0.0)
+            np.minimum(F, np.where(towards, g, np.inf), out=F)
         if keep[j]:
             if same:
                 np.minimum(C2, d2, out=C2)
@@ -364,7 +465,8 @@ def calc_person_gap_minima(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
                 np.minimum(C, np.sqrt(d2) - contact[j], out=C)
     if same:
         C = np.sqrt(C2) - float(c_keep[0])
-    return G, np.where(C > clearance_margin, np.inf, C)
+    C = np.where(C > clearance_margin, np.inf, C)
+    return G, C, F
 
 
 def calc_wall_gaps(X: np.ndarray, Y: np.ndarray, walls: np.ndarray, radius: float
@@ -388,8 +490,9 @@ def calc_wall_gaps(X: np.ndarray, Y: np.ndarray, walls: np.ndarray, radius: floa
 def calc_time_to_collision(gaps: np.ndarray, times: np.ndarray) -> np.ndarray:
     """First time (s) each rollout's gap ``(S, K + 1)`` turns negative, ``inf`` if never.
 
-    Linear interpolation between the last non-negative and the first negative sample; 0 when
-    the gap is already negative at ``t = 0``.
+    Linear interpolation between the last non-negative and the first negative sample (the
+    negative sample's time when the one before carries no gap, ``inf``); 0 when the gap is
+    already negative at ``t = 0``.
     """
     neg = gaps < 0.0
     anyneg = neg.any(axis=1)
@@ -397,9 +500,10 @@ def calc_time_to_collision(gaps: np.ndarray, times: np.ndarray) -> np.ndarray:
     rows = np.arange(gaps.shape[0])
     kp = np.maximum(k - 1, 0)
     hit = anyneg & (k > 0)
-    g0 = np.where(hit, gaps[rows, kp], 0.0)            # >= 0 (finite: the sample before)
+    g0 = np.where(hit, gaps[rows, kp], 0.0)            # >= 0 (inf: no gap measured there)
     g1 = np.where(hit, gaps[rows, k], -1.0)            # < 0
-    frac = g0 / np.maximum(g0 - g1, 1e-12)
+    with np.errstate(invalid="ignore"):
+        frac = np.where(np.isfinite(g0), g0 / np.maximum(g0 - g1, 1e-12), 1.0)
     t = times[kp] + frac * (times[k] - times[kp])
     return np.where(anyneg, np.where(k > 0, t, 0.0), np.inf)
 
@@ -484,11 +588,14 @@ class PredictedScene:
     @classmethod
     def build(cls, people_p: np.ndarray, people_v: np.ndarray, people_r: np.ndarray,
               robot_radius: float, walls: np.ndarray, times: np.ndarray,
-              relaxed: np.ndarray | None = None) -> PredictedScene:
+              relaxed: np.ndarray | None = None, predict_walls: bool = False,
+              group_of: np.ndarray | None = None) -> PredictedScene:
         """People at constant velocity over ``times`` (s), walls ``(M, 2, 2)`` (m)."""
         P = np.asarray(people_p, float).reshape(-1, 2)
         Vp = np.asarray(people_v, float).reshape(-1, 2)
-        return cls(P, np.hypot(Vp[:, 0], Vp[:, 1]), predict_people_along(P, Vp, times),
+        pred = predict_people_along(P, Vp, times, walls if predict_walls else None,
+                                    np.asarray(people_r, float).reshape(-1), group_of)
+        return cls(P, np.hypot(Vp[:, 0], Vp[:, 1]), pred,
                    float(robot_radius) + np.asarray(people_r, float).reshape(-1),
                    None if relaxed is None else np.asarray(relaxed, bool).reshape(-1),
                    np.asarray(walls, float).reshape(-1, 2, 2), float(robot_radius))
@@ -497,7 +604,8 @@ class PredictedScene:
 def calc_rollout_costs(X: np.ndarray, Y: np.ndarray, x: float, y: float,
                        goal: np.ndarray, direction: float | None, times: np.ndarray,
                        scene: PredictedScene, max_v: float, horizon: float, settings: TTCSettings,
-                       navigation=None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                       navigation=None, TH: np.ndarray | None = None, V: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Cost, time to collision (s), clearance (m) and wall feasibility of rollouts ``(S, K+1)``.
 
     Rollout samples ``X, Y`` (m) at ``times`` (s, from 0) start at the robot's ``(x, y)``.
@@ -505,15 +613,20 @@ def calc_rollout_costs(X: np.ndarray, Y: np.ndarray, x: float, y: float,
     person (``social_margin`` from people standing still who are not relaxed,
     ``contact_margin`` from everyone else; someone already closer counts from the current gap),
     the clearance its smallest gap to a person who is not relaxed; what follows an arrival at
-    the goal does not count (the trial is over). The cost is :func:`calc_costs`. With
-    ``walls_hard``, rollouts that come within ``wall_margin`` of a wall cost ``inf``, unless
-    every rollout does, in which case the cost is minus the smallest wall gap (the rollout that
-    keeps farthest from the walls wins); otherwise walls enter the time to collision.
-    ``navigation`` is the distance to the goal of :func:`calc_goal_progress`.
+    the goal does not count (the trial is over). The cost is :func:`calc_costs`, plus
+    ``fault_weight / t_fault`` when the rollouts' headings ``TH`` and speeds ``V`` are given:
+    ``t_fault`` is the first time the rollout comes within the margin of someone while driving
+    into them (faster than ``fault_speed``, with a velocity component towards them: SPEC §7's
+    at-fault contact), so that where every rollout meets someone the robot is stopped or moving
+    away when it does. With ``walls_hard``, rollouts that come within ``wall_margin`` of a wall
+    cost ``inf``, unless every rollout does, in which case the cost is minus the smallest wall
+    gap (the rollout that keeps farthest from the walls wins); otherwise walls enter the time
+    to collision. ``navigation`` is the distance to the goal of :func:`calc_goal_progress`.
     """
     s = settings
     S = X.shape[0]
     ttc = np.full(S, np.inf)
+    t_fault = np.full(S, np.inf)
     clearance = np.full(S, np.inf)
     arrival = calc_arrival(X, Y, goal, s.goal_tolerance)
     after = np.arange(X.shape[1])[None, :] > arrival[:, None]     # (S, K+1): trial over
@@ -528,10 +641,15 @@ def calc_rollout_costs(X: np.ndarray, Y: np.ndarray, x: float, y: float,
         margin = np.where(social, s.social_margin, s.contact_margin)
         thr = scene.contact + np.minimum(margin, now - 1e-3)                     # (N,) m
         keep = np.ones(P.shape[0], bool) if scene.relaxed is None else ~scene.relaxed
-        G, C = calc_person_gap_minima(X, Y, scene.predicted, thr, scene.contact, keep,
-                                      s.clearance_margin)
+        motion = None
+        if s.fault_weight > 0 and TH is not None and V is not None:
+            motion = (V * np.cos(TH), V * np.sin(TH), np.abs(V) > s.fault_speed)
+        G, C, F = calc_person_gap_minima(X, Y, scene.predicted, thr, scene.contact, keep,
+                                         s.clearance_margin, motion)
         ttc = calc_time_to_collision(np.where(after, np.inf, G), times)
         clearance = np.where(after, np.inf, C).min(axis=1)
+        if F is not None:
+            t_fault = calc_time_to_collision(np.where(after, np.inf, F), times)
     progress = calc_goal_progress(X, Y, x, y, goal, direction, arrival, times, max_v,
                                   navigation)
     ok = np.ones(S, bool)
@@ -541,6 +659,9 @@ def calc_rollout_costs(X: np.ndarray, Y: np.ndarray, x: float, y: float,
         if not s.walls_hard:            # walls count like people, in the time to collision
             ttc = np.minimum(ttc, calc_time_to_collision(wall_gaps - s.wall_margin, times))
     cost = calc_costs(progress, ttc, clearance, max_v, horizon, s)
+    if s.fault_weight > 0:
+        cost = cost + np.where(np.isfinite(t_fault),
+                               s.fault_weight / np.maximum(t_fault, 1e-3), 0.0)
     if wall_gaps is not None and s.walls_hard:
         wall_gap = wall_gaps.min(axis=1)
         ok = wall_gap >= s.wall_margin
@@ -552,8 +673,8 @@ def ttc_control(x: float, y: float, heading: float, v: float, omega: float, limi
                 people_p: np.ndarray, people_v: np.ndarray, people_r: np.ndarray,
                 walls: np.ndarray, goal: np.ndarray, dt: float, settings: TTCSettings,
                 direction: float | None = None, relaxed: np.ndarray | None = None,
-                speed_cap: float | None = None, navigation=None
-                ) -> tuple[float, float, dict]:
+                speed_cap: float | None = None, navigation=None, previous=None,
+                group_of: np.ndarray | None = None) -> tuple[float, float, dict]:
     """One step of the sampler: the command ``(v, omega)`` (m/s, rad/s) and diagnostics.
 
     Parameters
@@ -580,11 +701,17 @@ def ttc_control(x: float, y: float, heading: float, v: float, omega: float, limi
         People whose social margin is dropped (contact margin, no clearance cost): CoMet's
         fallback group.
     speed_cap : float, optional
-        Largest cruise speed this step (m/s).
+        Largest cruise speed this step (m/s); with ``cap_evasion`` faster targets are taken
+        when every slower one meets someone.
     navigation : callable, optional
         ``navigation(X, Y)``: path length to the goal (m) round static obstacles
         (:class:`~comet_opt.planners.navigation.NavigationFunction`); the straight line when
         None.
+    previous : (float, float), optional
+        The previous step's chosen target ``(psi, u)``, tried again (``keep_target``).
+    group_of : ndarray of int, shape (N,), optional
+        Each person's known group (-1: alone), for the wall-aware prediction
+        (:func:`group_labels`).
 
     Returns
     -------
@@ -606,15 +733,25 @@ def ttc_control(x: float, y: float, heading: float, v: float, omega: float, limi
     times = np.concatenate([[0.0], np.cumsum(steps)])
     goal = np.asarray(goal, float)
     towards = direction if direction is not None else math.atan2(goal[1] - y, goal[0] - x)
-    psi, u = sample_targets(heading, towards, max_v, max_rev, s, speed_cap)
-    X, Y, _, V, W = track_targets(x, y, heading, v, omega, psi, u, steps, max_v, max_rev,
+    soft = s.cap_evasion and speed_cap is not None
+    psi, u = sample_targets(heading, towards, max_v, max_rev, s, None if soft else speed_cap)
+    if previous is not None:
+        pu = previous[1] if speed_cap is None or soft else min(previous[1], speed_cap)
+        psi, u = np.append(psi, previous[0]), np.append(u, pu)
+    X, Y, TH, V, W = track_targets(x, y, heading, v, omega, psi, u, steps, max_v, max_rev,
                                   float(limits.max_omega), max_a, float(limits.max_alpha),
                                   s.turn_time_constant)
     scene = PredictedScene.build(people_p, people_v, people_r, float(limits.radius), walls,
-                                 times, relaxed)
+                                 times, relaxed, s.predict_walls, group_of)
     cost, ttc, clearance, wall_ok = calc_rollout_costs(X, Y, x, y, goal, direction, times,
                                                        scene, max_v, float(times[-1]), s,
-                                                       navigation)
+                                                       navigation, TH, V)
+    if soft:
+        # slow down (speed_cap) unless every slow rollout collides: then evade at any speed
+        over = u > speed_cap + 1e-9
+        safe_slow = ~over & wall_ok & ~np.isfinite(ttc)
+        if safe_slow.any():
+            cost = np.where(over, np.inf, cost)
     best = int(np.argmin(cost))
     mode = "wall" if not wall_ok.any() else (
         "evade" if np.isfinite(ttc[wall_ok]).all() else "free")
@@ -627,7 +764,7 @@ def ttc_control(x: float, y: float, heading: float, v: float, omega: float, limi
 def ttc_observation_control(obs: Observation, robot: RobotProfile, settings: TTCSettings,
                             person_radius: float = 0.3, direction: float | None = None,
                             relaxed_ids: frozenset[int] = frozenset(),
-                            speed_cap: float | None = None, navigation=None
+                            speed_cap: float | None = None, navigation=None, previous=None
                             ) -> tuple[Command, dict]:
     """:func:`ttc_control` on an :class:`Observation` (the signature of ``dwa_control``);
     ``person_radius`` (m) for people whose body radius is unknown."""
@@ -639,8 +776,17 @@ def ttc_observation_control(obs: Observation, robot: RobotProfile, settings: TTC
     relaxed = np.array([p.id in relaxed_ids for p in obs.people], bool)
     v, w, info = ttc_control(r.position[0], r.position[1], r.heading, obs.v, obs.omega, robot,
                              P, Vp, radii, obs.walls, r.goal, obs.dt, settings, direction,
-                             relaxed, speed_cap, navigation)
+                             relaxed, speed_cap, navigation, previous, group_labels(obs))
     return Command(v, w, mode=info["mode"]), info
+
+
+def group_labels(obs: Observation) -> np.ndarray | None:
+    """Index of each observed person's known group (``obs.groups``), -1 for people alone;
+    None when the observation carries no groups."""
+    if not obs.groups:
+        return None
+    of = {i: g for g, grp in enumerate(obs.groups) for i in grp.ids}
+    return np.array([of.get(p.id, -1) for p in obs.people], int)
 
 
 def person_radii(people, default: float) -> np.ndarray:
@@ -698,8 +844,10 @@ class TTCPlanner(BasePlanner):
         nf = standing_navigation(observation, self.navigation, self.robot.radius, radius,
                                  s.social_margin, s.wall_margin, s.static_speed,
                                  relaxed_ids) if s.navigation else None
+        prev = self.last_info.get("target") if s.keep_target else None
         cmd, self.last_info = ttc_observation_control(observation, self.robot, s, radius,
-                                                      direction, relaxed_ids, speed_cap, nf)
+                                                      direction, relaxed_ids, speed_cap, nf,
+                                                      prev)
         return cmd
 
     def step(self, observation: Observation) -> Command:
