@@ -275,6 +275,7 @@ def test_inflation_zero_with_degenerate_groups(capsys, tmp_path):
     (["verify", "--tol", "0"], "--tol"),
     (["perceive", "synthetic:2", "--out", "x", "--frames", "-1"], "--frames"),
     (["prop1", "--random", "-3"], "--random"),
+    (["prop1", "--random", "3", "--jobs", "0"], "--jobs"),
     (["eval-groups", "--obsmat", "a", "--groups", "b", "--window", "0"], "--window"),
     (["simulate", "--preset", "bogus"], "--preset"),
     (["deviation", "p.json", "--time-limit", "-1"], "--time-limit"),

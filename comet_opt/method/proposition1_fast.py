@@ -41,7 +41,8 @@ from comet_opt.solvers.exact_numba import solve_record
 from .groups import EQ6_TOL
 
 __all__ = ["RawScenes", "SceneBatch", "Verdicts", "draw_scenes", "scenes_of", "check_scenes",
-           "params_vector", "MAX_PEOPLE", "supports", "scene_objects", "RandomCheck",
+           "params_vector", "MAX_PEOPLE", "supports", "scene_objects", "batch_of_scenes",
+           "reference_verdicts", "RandomCheck",
            "check_random", "chunk_states", "CHUNK"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
@@ -175,6 +176,38 @@ def scenes_of(raw: RawScenes) -> SceneBatch:
     robot_vel = raw.robot_speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
     return SceneBatch(ptr, ids, pos, vel, face_ok, face_pos, raw.orient[mask],
                       np.zeros((B, 2)), heading, robot_vel, goal, raw.t_h.copy())
+
+
+def batch_of_scenes(scenes) -> SceneBatch:
+    """A :class:`SceneBatch` of ``(robot, people, params)`` scenes (people sorted by id; each
+    scene's ``params.t_h`` is kept, the other parameters are given to :func:`check_scenes`)."""
+    ptr = [0]
+    ids, pos, vel, fok, fpos, forient = [], [], [], [], [], []
+    rpos, head, rvel, goal, t_h = [], [], [], [], []
+    for robot, people, params in scenes:
+        for p in sorted(people, key=lambda p: p.id):
+            ids.append(p.id)
+            pos.append(p.position)
+            vel.append(p.velocity)
+            fok.append(0 if p.face is None else 1)
+            fpos.append(np.full(3, np.nan) if p.face is None else p.face.position)
+            forient.append(np.zeros(3) if p.face is None else p.face.orientation)
+        ptr.append(len(ids))
+        rpos.append(robot.position)
+        head.append(robot.heading)
+        rvel.append(robot.velocity)
+        goal.append(robot.goal)
+        t_h.append(params.t_h)
+
+    def arr(x, shape, dtype=float):
+        return np.array(x, dtype).reshape(shape)
+
+    P = len(ids)
+    B = len(ptr) - 1
+    return SceneBatch(arr(ptr, (-1,), np.int64), arr(ids, (-1,), np.int64), arr(pos, (P, 2)),
+                      arr(vel, (P, 2)), arr(fok, (-1,), np.int64), arr(fpos, (P, 3)),
+                      arr(forient, (P, 3)), arr(rpos, (B, 2)), arr(head, (-1,)),
+                      arr(rvel, (B, 2)), arr(goal, (B, 2)), arr(t_h, (-1,)))
 
 
 # -- the parameters the compiled path reads ----------------------------------------------
