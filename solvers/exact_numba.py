@@ -166,16 +166,37 @@ def _zone_blocks(path, edges, table, k, bl, ux, uy, r, tol):
 
 
 @njit(**_JIT)
-def _first_blocker(path, edges, table, near, skip, hint, bl, ux, uy, r, tol):
+def _may_block(path, circ, k, ux, uy, r):
+    """False when zone row ``k`` cannot block direction ``u``: the target (endpoint mode) or
+    the segment to it (path mode) misses the zone's bounding circle ``circ[k]`` (centre
+    relative to the robot, radius grown by half the tolerance). Blocking needs a point deeper
+    than ``tol`` inside the zone, so this never rejects a zone :func:`_blocks` would accept."""
+    mx = circ[k, 0]
+    my = circ[k, 1]
+    rho = circ[k, 2]
+    if path:
+        t = mx * ux + my * uy
+        t = 0.0 if t < 0.0 else (r if t > r else t)
+    else:
+        t = r
+    dx = t * ux - mx
+    dy = t * uy - my
+    return dx * dx + dy * dy <= rho * rho
+
+
+@njit(**_JIT)
+def _first_blocker(path, edges, table, near, circ, skip, hint, bl, ux, uy, r, tol):
     """A zone row other than ``skip`` that blocks direction ``u`` (-1: none), trying row
-    ``hint`` (the last blocker found) first."""
-    if hint >= 0 and hint != skip and near[hint] and \
-            _zone_blocks(path, edges, table, hint, bl, ux, uy, r, tol):
+    ``hint`` (the last blocker found) first; zones whose bounding circle the target or path
+    misses are rejected before the exact test (:func:`_may_block`)."""
+    if hint >= 0 and hint != skip and near[hint] and _may_block(path, circ, hint, ux, uy, r) \
+            and _zone_blocks(path, edges, table, hint, bl, ux, uy, r, tol):
         return hint
     for k in range(table.shape[0]):
         if k == skip or k == hint or not near[k]:
             continue
-        if _zone_blocks(path, edges, table, k, bl, ux, uy, r, tol):
+        if _may_block(path, circ, k, ux, uy, r) and \
+                _zone_blocks(path, edges, table, k, bl, ux, uy, r, tol):
             return k
     return -1
 
@@ -248,7 +269,7 @@ def _ties(ok, phis, dist, n_cand, best, atol):
 
 
 @njit(**_JIT)
-def _avoid(path, edges, table, near, bl, phis, dist, order, heap, st, ok, ux, uy, first,
+def _avoid(path, edges, table, near, circ, bl, phis, dist, order, heap, st, ok, ux, uy, first,
            n_cand, heading, r, tol, atol, has_goal):
     """The best candidate no zone blocks, or -1. ``first[t]`` records a blocker of each
     candidate tested (-1: none); ``phi = 0`` (and its copy without a goal direction) is known
@@ -266,8 +287,8 @@ def _avoid(path, edges, table, near, bl, phis, dist, order, heap, st, ok, ux, uy
             continue
         _direction(t, heading, phis, ux, uy)
         side = 1 if _wrap(phis[t] - phi_g) > 0.0 else 0
-        k = _first_blocker(path, edges, table, near, -1, hints[side], bl, ux[t], uy[t], r,
-                           tol)
+        k = _first_blocker(path, edges, table, near, circ, -1, hints[side], bl, ux[t], uy[t],
+                           r, tol)
         first[t] = k
         if k >= 0:
             hints[side] = k
@@ -281,29 +302,38 @@ def _avoid(path, edges, table, near, bl, phis, dist, order, heap, st, ok, ux, uy
 
 
 @njit(**_JIT)
-def _fallback(path, edges, table, near, bl, phis, dist, order, ok, ux, uy, first,
-              n_cand, heading, r, tol, atol, m):
+def _fallback(path, edges, table, near, circ, bl, phis, dist, order, ok, ux, uy, first,
+              n_cand, heading, r, tol, atol, m, bq, boff):
     """The best candidate inside zone row ``m`` and blocked by no other zone, or -1.
     ``first[t]`` is a blocker the avoid stage found (-2: not tested): one other than ``m``
-    settles it; else the other zones are tested (only for candidates inside ``m``)."""
-    for t in range(n_cand):
-        ok[t] = False
+    settles it; else the other zones are tested (only for candidates inside ``m``).
+
+    Only the candidates that can qualify are visited, in order of distance to the goal:
+    ``bq[boff[0]:boff[1]]`` (positions in ``order`` of the candidates with no blocker found)
+    merged with ``bq[boff[m + 1]:boff[m + 2]]`` (those whose blocker was ``m``); every other
+    candidate is settled by its blocker. ``ok`` is all False on entry (no stage before left
+    an admissible candidate behind), and stays so when nothing qualifies."""
     if not near[m]:
         return -1
     e0 = int(table[m, 0])
     e1 = e0 + int(table[m, 1])
     best = math.inf
     hint = -1
-    for q in range(n_cand):
-        t = order[q]
+    i, i1 = boff[0], boff[1]
+    j, j1 = boff[m + 1], boff[m + 2]
+    while i < i1 or j < j1:
+        if j >= j1 or (i < i1 and bq[i] < bq[j]):
+            t = order[bq[i]]
+            i += 1
+        else:
+            t = order[bq[j]]
+            j += 1
         if dist[t] > best + atol:
             break
-        if first[t] >= 0 and first[t] != m:
-            continue
         _direction(t, heading, phis, ux, uy)
         if not _inside(edges, e0, e1, bl, ux[t], uy[t], r, tol):
             continue
-        k = _first_blocker(path, edges, table, near, m, hint, bl, ux[t], uy[t], r, tol)
+        k = _first_blocker(path, edges, table, near, circ, m, hint, bl, ux[t], uy[t], r, tol)
         if k >= 0:
             hint = k
             continue
@@ -317,7 +347,7 @@ def _fallback(path, edges, table, near, bl, phis, dist, order, ok, ux, uy, first
 
 @njit(**_JIT)
 def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok,
-                near, cand, st):
+                near, cand, st, circ, boff, bcur):
     """One problem: ``head`` the record's first fields, ``table`` its zone rows, ``edges`` its
     edge rows (views of the record); the rest is scratch (:func:`_scratch`), at least as long
     as this problem needs.
@@ -352,6 +382,10 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
             bl[i] = edges[i, 0] * (px - cx) + edges[i, 1] * (py - cy)
         if xlo <= cx + r and xhi >= cx - r and ylo <= cy + r and yhi >= cy - r:
             x = max(x, amax)
+        # bounding circle (centre relative to c): the bounding box's half diagonal
+        circ[k, 0] = 0.5 * (xlo + xhi) - cx
+        circ[k, 1] = 0.5 * (ylo + yhi) - cy
+        circ[k, 2] = 0.5 * math.hypot(xhi - xlo, yhi - ylo)
         # a zone off the disk grown by r (> tol) blocks nothing and holds no target
         near[k] = xlo <= cx + 2.0 * r and xhi >= cx - 2.0 * r and \
             ylo <= cy + 2.0 * r and yhi >= cy - 2.0 * r
@@ -359,13 +393,15 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
     if not tol < r:
         for k in range(nk):
             near[k] = True
+    for k in range(nk):          # radius grown: rounding of the centre and of the distance
+        circ[k, 2] = circ[k, 2] * (1.0 + 1e-12) + 0.5 * tol
     atol = tol / r
     dx = gx - cx
     dy = gy - cy
     has_goal = math.hypot(dx, dy) > tol
     phi_g = _wrap_pi(math.atan2(dy, dx) - heading) if has_goal else 0.0
     # 2. free
-    if _first_blocker(path, edges, table, near, -1, -1, bl, math.cos(heading),
+    if _first_blocker(path, edges, table, near, circ, -1, -1, bl, math.cos(heading),
                       math.sin(heading), r, tol) < 0:
         return FREE, 0.0, -1, 0, tol
     # 3. cuts, in the reference's order: + crossings, - crossings, vertex directions
@@ -375,8 +411,18 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
     off = heading - _PI
     lim = 1.0 + tol / r
     r2 = (r + tol) * (r + tol)
+    # a zone whose bounding circle lies outside the circle of radius r + M, or inside r - M,
+    # has no edge crossing the circle (and, outside, no vertex in the disk): M exceeds the
+    # rounding of a crossing's edge parameter near tangency (~1.5e-8 r) plus the tolerances
+    M = 1e-6 * r + 4.0 * tol
     for k in range(nk):
         if not near[k]:
+            continue
+        dc = math.hypot(circ[k, 0], circ[k, 1])
+        if dc - circ[k, 2] > r + M:
+            continue
+        inner = dc + circ[k, 2] < r - M
+        if inner and not path:
             continue
         e0 = int(table[k, 0])
         for i in range(e0, e0 + int(table[k, 1])):
@@ -387,6 +433,8 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
                 if d2 <= r2 and d2 > tol * tol:
                     cuts[2 * ne + n_v] = (math.atan2(ry, rx) - off) % _TWO_PI - _PI
                     n_v += 1
+                if inner:
+                    continue
             s = bl[i] / r
             if not abs(s) <= lim:
                 continue
@@ -448,7 +496,7 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
         _nth(n_cand - 1, order, heap, st, dist)
         best = -1
     else:
-        best = _avoid(path, edges, table, near, bl, phis, dist, order, heap, st, ok, ux, uy,
+        best = _avoid(path, edges, table, near, circ, bl, phis, dist, order, heap, st, ok, ux, uy,
                       first, n_cand, heading, r, tol, atol, has_goal)
     if best >= 0:
         return AVOID, phis[best], -1, n, tol
@@ -462,11 +510,26 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
             nc += 1
     if nc:
         _nth(n_cand - 1, order, heap, st, dist)                 # the full order
+        # candidates bucketed by the blocker found (slot 0: none), in order; the heap is
+        # free now and holds the buckets (positions in order)
+        for s in range(nk + 2):
+            boff[s] = 0
+        for q in range(n_cand):
+            f = first[order[q]]
+            boff[(f + 1 if f >= 0 else 0) + 1] += 1
+        for s in range(nk + 1):
+            boff[s + 1] += boff[s]
+            bcur[s] = boff[s]
+        for q in range(n_cand):
+            f = first[order[q]]
+            slot = f + 1 if f >= 0 else 0
+            heap[bcur[slot]] = q
+            bcur[slot] += 1
         srt = np.argsort(key[:nc], kind="mergesort")
         for j in range(nc):
             m = cand[srt[j]]
-            best = _fallback(path, edges, table, near, bl, phis, dist, order, ok, ux,
-                             uy, first, n_cand, heading, r, tol, atol, m)
+            best = _fallback(path, edges, table, near, circ, bl, phis, dist, order, ok, ux,
+                             uy, first, n_cand, heading, r, tol, atol, m, heap, boff)
             if best >= 0:
                 return FALLBACK, phis[best], m, n, tol
     return INFEASIBLE, math.nan, -1, n, tol
@@ -474,12 +537,20 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
 
 @njit(**_JIT)
 def _scratch(K, E):
-    """Scratch for problems of up to ``K`` zones and ``E`` edges (:func:`_solve_core`)."""
+    """Scratch for problems of up to ``K`` zones and ``E`` edges (:func:`_solve_core`): views
+    of one float and one integer allocation (fourteen small allocations cost more than a
+    small problem's arithmetic)."""
     nt = 3 * E + 2
-    return (np.empty(3 * E), np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt),
-            np.empty(E), np.empty(K), np.empty(nt, np.int64), np.empty(nt, np.int64),
-            np.empty(nt, np.int64), np.empty(nt, np.int64), np.empty(K, np.int64),
-            np.empty(K, np.int64), np.empty(2, np.int64))
+    f = np.empty(3 * E + 4 * nt + E + K + 3 * K)
+    n = np.empty(4 * nt + 2 * K + 2 + 2 * (K + 2), np.int64)
+    a = 3 * E
+    b = a + 4 * nt
+    c = b + E
+    return (f[:a], f[a:a + nt], f[a + nt:a + 2 * nt], f[a + 2 * nt:a + 3 * nt],
+            f[a + 3 * nt:b], f[b:c], f[c:c + K], n[:nt], n[nt:2 * nt], n[2 * nt:3 * nt],
+            n[3 * nt:4 * nt], n[4 * nt:4 * nt + K], n[4 * nt + K:4 * nt + 2 * K],
+            n[4 * nt + 2 * K:4 * nt + 2 * K + 2], f[c + K:c + 4 * K].reshape((K, 3)),
+            n[4 * nt + 2 * K + 2:4 * nt + 3 * K + 4], n[4 * nt + 3 * K + 4:4 * nt + 4 * K + 6])
 
 
 @njit(**_JIT)
@@ -509,14 +580,11 @@ def _finish(head, table, mode, phi, row):
 @njit(**_JIT)
 def _solve_record(rec, cuts):
     head, table, edges = _views(rec)
-    nk = table.shape[0]
-    ne = edges.shape[0]
-    nt = 3 * ne + 2
-    mode, phi, row, n, tol = _solve_core(
-        head, table, edges, cuts, np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt),
-        np.empty(ne), np.empty(nk), np.empty(nt, np.int64), np.empty(nt, np.int64),
-        np.empty(nt, np.int64), np.empty(nt, np.int64), np.empty(nk, np.int64),
-        np.empty(nk, np.int64), np.empty(2, np.int64))
+    (_, phis, dist, ux, uy, bl, key, order, heap, first, ok, near, cand, st, circ, boff,
+     bcur) = _scratch(table.shape[0], edges.shape[0])
+    mode, phi, row, n, tol = _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key,
+                                         order, heap, first, ok, near, cand, st, circ, boff,
+                                         bcur)
     phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row)
     return mode, phi, zone, n, tx, ty, obj, tol
 
@@ -561,11 +629,12 @@ def _solve_range(buf, offsets, b0, b1, mode, phi, zone, objective):
         K = max(K, int(buf[offsets[b] + 9]))
         E = max(E, int(buf[offsets[b] + 10]))
     (cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok, near, cand,
-     st) = _scratch(K, E)
+     st, circ, boff, bcur) = _scratch(K, E)
     for b in range(b0, b1):
         head, table, edges = _views(buf[offsets[b]:offsets[b + 1]])
         md, ph, row, _, _ = _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key,
-                                        order, heap, first, ok, near, cand, st)
+                                        order, heap, first, ok, near, cand, st, circ,
+                                        boff, bcur)
         ph, zn, _, _, obj = _finish(head, table, md, ph, row)
         mode[b] = md
         phi[b] = ph

@@ -64,3 +64,57 @@ def test_help_does_not_load_the_kernel():
     proc = subprocess.run([sys.executable, "-m", "comet_opt.cli", "--help"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and "prop1" in proc.stdout
+
+
+def _same(a, b):
+    if (a.mode, a.zone) != (b.mode, b.zone):
+        return False
+    return a.phi is None and b.phi is None or abs(a.phi - b.phi) <= 1e-12
+
+
+def _regular(centre, radius, sides, phase):
+    a = phase + 2 * np.pi * np.arange(sides) / sides
+    return np.stack([centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a)], axis=1)
+
+
+@pytest.mark.parametrize("constraint", ["endpoint", "path"])
+def test_pruned_kernel_matches_the_reference_where_the_pruning_decides(constraint):
+    """The kernel skips zones whose bounding circle misses the target or the path, and zones
+    inside the disk or beyond the circle when it looks for crossings, and visits only the
+    fallback candidates a zone can take: zones placed just at those margins (tangent to the
+    circle from either side within 1e-15 to 1e-6 r, grazing the path, far from the origin,
+    many zones with cohesions so that the fallback stage runs) give the reference's answers."""
+    from comet_opt.core.problem import DeviationProblem, Zone
+
+    rng = np.random.default_rng(21)
+    bad = []
+    for trial in range(1500):
+        off = rng.choice([0.0, 1e3, 5e6]) * rng.uniform(-1, 1, 2)
+        r = float(rng.uniform(0.5, 3.0))
+        zones = []
+        for _ in range(int(rng.integers(1, 30))):
+            rho = float(rng.uniform(0.05, 1.0))
+            kind = rng.integers(0, 3)
+            ang = rng.uniform(-np.pi, np.pi)
+            u = np.array([np.cos(ang), np.sin(ang)])
+            eps = float(rng.choice([0.0, 1e-15, 1e-12, 1e-9, 1e-6])) * rng.choice([-1, 1]) * r
+            if kind == 0:       # a polygon whose circumscribed circle touches the circle
+                d = r + rho + eps if rng.random() < 0.5 else r - rho + eps
+            elif kind == 1:     # a vertex exactly on the circle
+                d = r + eps
+            else:
+                d = float(rng.uniform(0.0, 2.5 * r))
+            sides = int(rng.integers(3, 9))
+            centre = d * u if kind != 1 else (d + rho) * u
+            pts = _regular(centre, rho, sides, float(rng.uniform(0, 2 * np.pi)))
+            if kind == 1:
+                pts[0] = d * u
+            zones.append(Zone(pts + off, None if rng.random() < 0.2
+                              else float(rng.integers(0, 5))))
+        g = rng.uniform(-8, 8, 2) + off
+        p = DeviationProblem(off, [r / 2.0, 0.0], g, 2.0, tuple(zones), constraint,
+                             float(rng.choice([np.inf, 2.0])))
+        a, b = exact.solve_reference(p), exact.solve(p)
+        if not _same(a, b):
+            bad.append((trial, a.mode, b.mode, a.phi, b.phi))
+    assert not bad, bad[:5]
