@@ -132,23 +132,35 @@ class FlatBatch:
         head[:, 8] = np.broadcast_to(np.asarray(path, bool), B).astype(float)
         head[:, 9] = nz
         head[:, 10] = eprob[1:] - eprob[:-1]
+        size = RECORD_HEAD + RECORD_ZONE * nz + RECORD_EDGE * head[:, 10].astype(np.int64)
+        offsets = np.concatenate([[0], np.cumsum(size)]).astype(np.int64)
+        buf = np.empty(int(offsets[-1]))
+
+        def edge_array(x, name):
+            x = np.ascontiguousarray(np.asarray(x, float))
+            if x.size != 2 * E:
+                raise ValueError(f"{name}: expected {E} rows of 2 numbers (one per edge)")
+            return x.reshape(E, 2)
+
+        normals, starts, ends = (edge_array(x, n) for x, n in
+                                 ((normals, "normals"), (starts, "starts"), (ends, "ends")))
+        if coh.size != K:
+            raise ValueError(f"cohesion: expected {K} numbers (one per zone)")
+        coh = np.ascontiguousarray(coh.reshape(K))
+        if _has_kernel():                      # compiled, one pass straight into buf
+            from .exact_numba import pack_arrays
+
+            pack_arrays(head, zfirst, ecum, coh, eprob, normals, starts, ends, offsets, buf)
+            return cls(buf, offsets)
         rows = np.empty((K, RECORD_ZONE))
         rows[:, 0] = efirst_z - eprob[zone_of]
         rows[:, 1] = ne
         rows[:, 2] = coh
         rows[:, 3] = np.arange(K) - zfirst[zone_of]
         edges = np.empty((E, RECORD_EDGE))
-        edges[:, 0:2] = np.asarray(normals, float).reshape(E, 2)
-        edges[:, 2:4] = np.asarray(starts, float).reshape(E, 2)
-        edges[:, 4:6] = np.asarray(ends, float).reshape(E, 2)
-        size = RECORD_HEAD + RECORD_ZONE * nz + RECORD_EDGE * head[:, 10].astype(np.int64)
-        offsets = np.concatenate([[0], np.cumsum(size)]).astype(np.int64)
-        buf = np.empty(int(offsets[-1]))
-        if _has_kernel():                      # compiled copy, problem by problem
-            from .exact_numba import pack_records
-
-            pack_records(head, zfirst, rows, eprob, edges, offsets, buf)
-            return cls(buf, offsets)
+        edges[:, 0:2] = normals
+        edges[:, 2:4] = starts
+        edges[:, 4:6] = ends
         # scatter: head, then zone rows, then edge rows of each problem
         idx_h = offsets[:-1, None] + np.arange(RECORD_HEAD)
         buf[idx_h] = head

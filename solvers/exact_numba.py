@@ -43,8 +43,8 @@ import numpy as np
 from comet_opt.core.problem import TOL_REL, TOL_ULP
 
 __all__ = ["cache_dir", "choose_cache_dir", "warm_up", "solve_record", "record_solver",
-           "solve_records", "pack_records", "tolerance_of", "max_threads", "FREE", "AVOID",
-           "FALLBACK", "INFEASIBLE"]
+           "solve_records", "pack_records", "pack_arrays", "tolerance_of", "max_threads", "FREE",
+           "AVOID", "FALLBACK", "INFEASIBLE"]
 
 FREE, AVOID, FALLBACK, INFEASIBLE = 0, 1, 2, 3
 _TWO_PI = 2.0 * math.pi
@@ -671,6 +671,35 @@ def pack_records(head, zone_ptr, rows, edge_ptr, edges, offsets, buf):
             o += 6
 
 
+@njit(**_JIT)
+def pack_arrays(head, zfirst, ecum, cohesion, eprob, normals, starts, ends, offsets, buf):
+    """Write records into ``buf`` (at ``offsets``) straight from per-problem ``head`` rows
+    ``(B, 11)``, per-zone first edges ``ecum`` and ``cohesion`` and per-edge ``normals``,
+    ``starts`` and ``ends`` ``(E, 2)``, problem ``b`` owning zones ``zfirst[b]:zfirst[b + 1]``
+    and edges ``eprob[b]:eprob[b + 1]`` (:meth:`comet_opt.solvers.batched.FlatBatch.from_arrays`:
+    the same records as :func:`pack_records`, in one pass without the intermediate rows)."""
+    for b in range(head.shape[0]):
+        o = offsets[b]
+        for j in range(11):
+            buf[o + j] = head[b, j]
+        o += 11
+        z0 = zfirst[b]
+        for k in range(z0, zfirst[b + 1]):
+            buf[o] = ecum[k] - eprob[b]
+            buf[o + 1] = ecum[k + 1] - ecum[k]
+            buf[o + 2] = cohesion[k]
+            buf[o + 3] = k - z0
+            o += 4
+        for i in range(eprob[b], eprob[b + 1]):
+            buf[o] = normals[i, 0]
+            buf[o + 1] = normals[i, 1]
+            buf[o + 2] = starts[i, 0]
+            buf[o + 3] = starts[i, 1]
+            buf[o + 4] = ends[i, 0]
+            buf[o + 5] = ends[i, 1]
+            o += 6
+
+
 #: Batches smaller than this run on the calling thread (no thread pool start-up).
 PARALLEL_MIN = 256
 _PARALLEL_LOCK = threading.Lock()
@@ -735,4 +764,8 @@ def warm_up() -> float:
     packed = np.empty(rec.size)
     pack_records(np.array([rec[:11]]), np.array([0, 1]), np.array([rec[11:15]]),
                  np.array([0, 4]), edges, np.array([0, rec.size]), packed)
+    pack_arrays(np.array([rec[:11]]), np.array([0, 1]), np.array([0, 4]),
+                np.array([1.0]), np.array([0, 4]), np.ascontiguousarray(edges[:, 0:2]),
+                np.ascontiguousarray(edges[:, 2:4]), np.ascontiguousarray(edges[:, 4:6]),
+                np.array([0, rec.size]), packed)
     return time.perf_counter() - t0

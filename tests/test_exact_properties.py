@@ -6,6 +6,7 @@ import doctest
 import math
 
 import numpy as np
+import pytest
 import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -122,8 +123,13 @@ def test_batched_solver_matches_exact():
                 assert out.zone[i] == (-1 if r.zone is None else r.zone)
 
 
-def test_flat_batch_from_arrays_is_the_packed_batch():
-    """Problems given as arrays pack to the very records of the same problems as objects."""
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled-pack", "numpy-scatter"])
+def test_flat_batch_from_arrays_is_the_packed_batch(monkeypatch, compiled):
+    """Problems given as arrays pack to the very records of the same problems as objects,
+    with the compiled one-pass packing and with the numpy scatter (no numba)."""
+    if compiled and not batched._has_kernel():
+        pytest.skip("numba not installed (extra [fast])")
+    monkeypatch.setattr(batched, "_has_kernel", lambda: compiled)
     rng = np.random.default_rng(3)
     probs = [random_problem(rng) for _ in range(60)]
     probs = [p for p in probs if all(z.has_interior for z in p.zones)]
@@ -138,6 +144,16 @@ def test_flat_batch_from_arrays_is_the_packed_batch():
     ref = pack_flat(probs)
     np.testing.assert_array_equal(flat.offsets, ref.offsets)
     np.testing.assert_array_equal(flat.buf, ref.buf)
+
+
+def test_flat_batch_from_arrays_names_a_wrong_sized_field():
+    ones = np.ones((3, 2))
+    args = dict(position=[[0.0, 0.0]], velocity=[[1.0, 0.0]], goal=[[5.0, 0.0]], horizon=2.0,
+                zone_counts=[1], edge_counts=[3], normals=ones, starts=ones, ends=ones)
+    with pytest.raises(ValueError, match="starts"):
+        FlatBatch.from_arrays(**{**args, "starts": np.ones((4, 2))})
+    with pytest.raises(ValueError, match="cohesion"):
+        FlatBatch.from_arrays(**args, cohesion=[1.0, 2.0])
 
 
 def test_buckets_pad_each_size_class_to_its_own_largest():
