@@ -38,6 +38,7 @@ from comet_opt.core.params import CometParams
 from comet_opt.core.problem import inflation_polygon
 from comet_opt.solvers.exact_numba import solve_record
 
+from .cohesion import MIN_PAIR_DISTANCE
 from .groups import EQ6_TOL
 
 __all__ = ["RawScenes", "SceneBatch", "Verdicts", "draw_scenes", "scenes_of", "check_scenes",
@@ -629,7 +630,7 @@ def _scene(P, V, fp, fo, c, heading, vrob, goal, t_h, p, poly, path):
                 for jj in range(k):
                     if ii != jj:
                         s += max(math.hypot(P[mem[ii], 0] - P[mem[jj], 0],
-                                            P[mem[ii], 1] - P[mem[jj], 1]), 0.1)
+                                            P[mem[ii], 1] - P[mem[jj], 1]), MIN_PAIR_DISTANCE)
             C_p = p[3] * k / s
             gs = 0.0
             for i in mem:
