@@ -89,9 +89,11 @@ test: sysdeps $(STAMP)
 	$(MAKE) --no-print-directory lint-imports
 	@$(MAKE) --no-print-directory colcon
 	$(BIN)/python -m pytest -q -n 2 tests
-	# the exact and batched solvers again with numpy's AVX2 / AVX-512 kernels off (NOTES.md)
+	# the exact and batched solvers and the compiled Proposition 1 check again with numpy's
+	# AVX2 / AVX-512 kernels off (NOTES.md)
 	NPY_DISABLE_CPU_FEATURES="$$($(BIN)/python tests/simd.py)" $(BIN)/python -m pytest -q -n 2 \
-	  -m "not slow" tests/test_exact*.py tests/test_batched*.py tests/test_geometry*.py
+	  -m "not slow" tests/test_exact*.py tests/test_batched*.py tests/test_geometry*.py \
+	  tests/test_prop1_fast.py
 
 # Regenerate $(LOCK) from pyproject.toml for every extra above (uv resolves against the
 # package index; commit the result).
