@@ -366,44 +366,67 @@ def predict_people_along(positions: np.ndarray, velocities: np.ndarray, times: n
     if W.shape[0] == 0:
         return out
     r = np.broadcast_to(np.asarray(radii, float), (P.shape[0],))
-    a, b = W[:, 0], W[:, 1]                                      # (M, 2)
-    d = b - a
+    # only people whose straight path meets a wall's line within the horizon can turn (and,
+    # with groups, their group mates): the rest keep the straight prediction
+    nrm = W[:, 1] - W[:, 0]
+    nrm = np.stack([-nrm[:, 1], nrm[:, 0]], axis=1) / np.maximum(
+        np.hypot(nrm[:, 0], nrm[:, 1]), 1e-12)[:, None]
+    side0 = ((P[:, :1] - W[None, :, 0, 0]) * nrm[None, :, 0]
+             + (P[:, 1:] - W[None, :, 0, 1]) * nrm[None, :, 1])                 # (N, M) m
+    end = side0 + float(t[-1]) * (Vp[:, :1] * nrm[None, :, 0] + Vp[:, 1:] * nrm[None, :, 1])
+    near = ((np.abs(end) <= r[:, None]) | (np.sign(end) != np.sign(side0))).any(axis=1)
+    if group_of is not None:
+        g = np.asarray(group_of)
+        near |= (g >= 0) & np.isin(g, g[near & (g >= 0)])
+    sub = np.flatnonzero(near)
+    if sub.size == 0:
+        return out
+    out[:, sub] = _bounce(P[sub], Vp[sub], t, W, r[sub], out[:, sub],
+                          None if group_of is None else np.asarray(group_of)[sub], bounces)
+    return out
+
+
+def _bounce(P: np.ndarray, Vp: np.ndarray, t: np.ndarray, W: np.ndarray, r: np.ndarray,
+            out: np.ndarray, group_of: np.ndarray | None, bounces: int) -> np.ndarray:
+    """:func:`predict_people_along`'s turns off the walls for the people given."""
+    N = P.shape[0]
+    a, d = W[:, 0], W[:, 1] - W[:, 0]                            # (M, 2)
     L = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
     u = d / L[:, None]
     n = np.stack([-u[:, 1], u[:, 0]], axis=1)                    # (M, 2) unit normals
-    p0, v0, t0 = P.copy(), Vp.copy(), np.zeros(P.shape[0])       # current leg's start
+    p0, v0, t0 = P.copy(), Vp.copy(), np.zeros(N)                # each leg's start
+    T = float(t[-1])
     for _ in range(bounces):
-        rel = p0[:, None, :] - a[None]                           # (N, M, 2)
-        side = np.einsum("nmk,mk->nm", rel, n)                   # signed distance (m)
-        sgn = np.where(side >= 0.0, 1.0, -1.0)
-        vn = np.einsum("nk,mk->nm", v0, n) * sgn                 # towards the wall: < 0
+        rx, ry = p0[:, :1] - a[None, :, 0], p0[:, 1:] - a[None, :, 1]         # (N, M)
+        side = rx * n[None, :, 0] + ry * n[None, :, 1]           # signed distance (m)
+        vn = (v0[:, :1] * n[None, :, 0] + v0[:, 1:] * n[None, :, 1]) * np.sign(side)
         gap = np.abs(side) - r[:, None]
         with np.errstate(divide="ignore", invalid="ignore"):
-            th = np.where((vn < -1e-9) & (gap >= 0.0), gap / -vn, np.inf)
-        hit = p0[:, None, :] + v0[:, None, :] * np.where(np.isfinite(th), th, 0.0)[..., None]
-        along = np.einsum("nmk,mk->nm", hit - a[None], u)
+            th = np.where((vn < -1e-9) & (gap >= 0.0), gap / -vn, np.inf)      # (N, M)
+        th[th + t0[:, None] >= T] = np.inf                       # beyond the horizon
+        th0 = np.where(np.isfinite(th), th, 0.0)
+        hx, hy = rx + v0[:, :1] * th0, ry + v0[:, 1:] * th0     # the meeting point, from a
+        along = hx * u[None, :, 0] + hy * u[None, :, 1]          # where on the segment
         th = np.where((along >= 0.0) & (along <= L[None]), th, np.inf)
         j = np.argmin(th, axis=1)
-        tj = th[np.arange(P.shape[0]), j] + t0                   # absolute time of the bounce
+        tj = th[np.arange(N), j] + t0                            # absolute time of the bounce
         if group_of is not None:      # a group turns together, when its first member meets a wall
-            for g in np.unique(group_of[group_of >= 0]):
+            for g in np.unique(group_of[(group_of >= 0) & np.isfinite(tj)]):
                 m = np.flatnonzero(group_of == g)
                 first = m[np.argmin(tj[m])]
                 tj[m], j[m] = tj[first], j[first]
-        ok = tj < t[-1]
-        if not ok.any():
+        idx = np.flatnonzero(tj < T)
+        if idx.size == 0:
             break
-        tj = np.where(ok, tj, t0)
-        nj = n[j]
-        ph = p0 + v0 * (tj - t0)[:, None]
-        v1 = v0 - 2.0 * np.sum(v0 * nj, axis=1)[:, None] * nj
-        late = ok[None, :] & (t[:, None] > tj[None, :])          # (K+1, N)
-        leg = ph[None] + v1[None] * (t[:, None] - tj[None, :])[..., None]
-        out = np.where(late[..., None], leg, out)
-        p0 = np.where(ok[:, None], ph, p0)
-        v0 = np.where(ok[:, None], v1, v0)
-        t0 = np.where(ok, tj, t0)
-        p0 = p0 + 1e-9 * np.where(ok[:, None], v0, 0.0)          # off the wall
+        nj = n[j[idx]]
+        tb = tj[idx]
+        ph = p0[idx] + v0[idx] * (tb - t0[idx])[:, None]
+        v1 = v0[idx] - 2.0 * np.sum(v0[idx] * nj, axis=1)[:, None] * nj
+        late = t[:, None] > tb[None, :]                          # (K+1, n)
+        leg = ph[None] + v1[None] * (t[:, None] - tb[None, :])[..., None]
+        out[:, idx] = np.where(late[..., None], leg, out[:, idx])
+        p0[idx] = ph + 1e-9 * v1                                 # just off the wall
+        v0[idx], t0[idx] = v1, tb
     return out
 
 
@@ -454,7 +477,7 @@ def calc_person_gap_minima(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
         t = float(thr[j])
         g = (d2 - t * t) * (0.5 / t)
         np.minimum(G, g, out=G)
-        if F is not None:
+        if F is not None and g.min() < 0.0:     # only people some rollout meets count
             # the robot drives into j: moving, with a velocity component towards j
             towards = moving & ((VC * dx + VS * dy) < 0.0)
             np.minimum(F, np.where(towards, g, np.inf), out=F)
