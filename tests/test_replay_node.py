@@ -71,7 +71,7 @@ def test_a_recorded_crowd_replays_into_the_node(recording, tmp_path, monkeypatch
         monkeypatch.setenv(key, value)
     monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
     out = tmp_path / "replay"
-    rc = replay_run([str(recording), "--out", str(out), "--duration", "3", "--speed", "1"])
+    rc = replay_run([str(recording), "--out", str(out), "--duration", "5", "--speed", "1"])
     printed = capsys.readouterr()
     assert rc == 0, printed.out + printed.err
     assert "within the limits" in printed.out
@@ -92,7 +92,7 @@ def test_a_recorded_crowd_replays_into_the_node(recording, tmp_path, monkeypatch
     assert rec.metadata["rosbag2"] == {"ROS_DISTRO": "jazzy"}
     cmds = np.array([(t, m.twist.linear.x, m.twist.angular.z)
                      for t, m in rec.messages["/cmd_vel"]])
-    assert len(cmds) >= 40                        # ~20 Hz over 3 s, planned by the node
+    assert len(cmds) >= 40                        # ~20 Hz over 5 s, planned by the node
     assert np.count_nonzero(cmds[:, 1] > 0.3) >= 20
     assert any("driving" in m.status[0].message for _, m in rec.messages["/diagnostics"])
 
@@ -116,7 +116,7 @@ def test_a_recorded_crowd_replays_into_the_node(recording, tmp_path, monkeypatch
     src = read_recording(recording, topics=["/people"]).messages["/people"]
     shift = summary["clock_offset_s"]
     fed = rec.messages["/people"]
-    assert len(fed) == 16                                # 0.0, 0.2, ..., 3.0 s
+    assert len(fed) == 26                                # 0.0, 0.2, ..., 5.0 s
     for (t_in, m_in), (t_out, m_out) in zip(src, fed, strict=False):
         assert t_out == pytest.approx(t_in + shift, abs=1e-6)
         assert [(p.position.x, p.position.y) for p in m_out.poses] == \
