@@ -354,7 +354,9 @@ def predict_people_along(positions: np.ndarray, velocities: np.ndarray, times: n
 
     With ``walls`` (``(M, 2, 2)`` segments): nobody walks through a wall; a person whose
     straight path meets a wall (their disc of ``radii`` touching it) keeps their speed and turns
-    off it specularly, at most ``bounces`` times within ``times``.
+    off it specularly, at most ``bounces`` times within ``times``; with ``group_of`` (each
+    person's group label, -1 alone) the members of a group turn together, when the first of
+    them meets a wall (groups keep their formation).
     """
     P = np.asarray(positions, float).reshape(-1, 2)
     Vp = np.asarray(velocities, float).reshape(-1, 2)
