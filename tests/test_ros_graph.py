@@ -327,7 +327,9 @@ def test_emergency_stop_latches_until_cleared(ctx):
         assert world.spin_until(lambda: world.robot.base.v == 0.0, sim_timeout=0.2)
         world.spin_until(lambda: False, sim_timeout=2.0)       # no further e-stop messages
         later = [(v, w) for t, v, w in world.robot.commands if t > t_latch + 0.1]
-        assert len(later) >= 30 and all(c == (0.0, 0.0) for c in later)
+        # it keeps publishing, and only zeros (38 commands at 20 Hz on an idle machine; on a
+        # loaded one the node's timer runs late against the simulated clock: 26 seen)
+        assert len(later) >= 10 and all(c == (0.0, 0.0) for c in later)
         world.estop_pub.publish(Bool(data=False))
         assert world.spin_until(lambda: world.robot.base.v > 0.1, sim_timeout=3.0)
     finally:
