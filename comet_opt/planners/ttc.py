@@ -2,7 +2,8 @@
 
 Each control step the planner tries a fan of **targets** ``(psi, u)``: a world heading ``psi``
 (rad) and a cruise speed ``u`` (m/s), ``n_headings`` headings round the circle times the
-``speed_fractions`` of the top speed (504 targets by default). Every target is *tracked* over
+``speed_fractions`` of the top speed (504 targets by default, with the current heading, three
+backing targets and the previous step's target 515). Every target is *tracked* over
 the horizon the way the robot would drive it (:func:`track_targets`): a heading controller
 turns towards ``psi`` within the profile's angular speed and acceleration while the speed ramps
 towards ``u cos(heading error)`` within its linear acceleration, integrated with constant
