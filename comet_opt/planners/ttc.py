@@ -369,14 +369,15 @@ def predict_people_along(positions: np.ndarray, velocities: np.ndarray, times: n
     if W.shape[0] == 0:
         return out
     r = np.broadcast_to(np.asarray(radii, float), (P.shape[0],))
+    a, d = W[:, 0], W[:, 1] - W[:, 0]                            # (M, 2)
+    L = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
+    u = d / L[:, None]                                           # (M, 2) unit directions
+    n = np.stack([-u[:, 1], u[:, 0]], axis=1)                    # (M, 2) unit normals
     # only people whose straight path meets a wall's line within the horizon can turn (and,
     # with groups, their group mates): the rest keep the straight prediction
-    nrm = W[:, 1] - W[:, 0]
-    nrm = np.stack([-nrm[:, 1], nrm[:, 0]], axis=1) / np.maximum(
-        np.hypot(nrm[:, 0], nrm[:, 1]), 1e-12)[:, None]
-    side0 = ((P[:, :1] - W[None, :, 0, 0]) * nrm[None, :, 0]
-             + (P[:, 1:] - W[None, :, 0, 1]) * nrm[None, :, 1])                 # (N, M) m
-    end = side0 + float(t[-1]) * (Vp[:, :1] * nrm[None, :, 0] + Vp[:, 1:] * nrm[None, :, 1])
+    side0 = ((P[:, :1] - a[None, :, 0]) * n[None, :, 0]
+             + (P[:, 1:] - a[None, :, 1]) * n[None, :, 1])                     # (N, M) m
+    end = side0 + float(t[-1]) * (Vp[:, :1] * n[None, :, 0] + Vp[:, 1:] * n[None, :, 1])
     near = ((np.abs(end) <= r[:, None]) | (np.sign(end) != np.sign(side0))).any(axis=1)
     if group_of is not None:
         g = np.asarray(group_of)
@@ -384,19 +385,17 @@ def predict_people_along(positions: np.ndarray, velocities: np.ndarray, times: n
     sub = np.flatnonzero(near)
     if sub.size == 0:
         return out
-    out[:, sub] = _bounce(P[sub], Vp[sub], t, W, r[sub], out[:, sub],
+    out[:, sub] = _bounce(P[sub], Vp[sub], t, (a, u, n, L), r[sub], out[:, sub],
                           None if group_of is None else np.asarray(group_of)[sub], bounces)
     return out
 
 
-def _bounce(P: np.ndarray, Vp: np.ndarray, t: np.ndarray, W: np.ndarray, r: np.ndarray,
+def _bounce(P: np.ndarray, Vp: np.ndarray, t: np.ndarray, walls, r: np.ndarray,
             out: np.ndarray, group_of: np.ndarray | None, bounces: int) -> np.ndarray:
-    """:func:`predict_people_along`'s turns off the walls for the people given."""
+    """:func:`predict_people_along`'s turns off the walls for the people given; ``walls`` is
+    ``(start, unit direction, unit normal, length)`` of each segment."""
     N = P.shape[0]
-    a, d = W[:, 0], W[:, 1] - W[:, 0]                            # (M, 2)
-    L = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12)
-    u = d / L[:, None]
-    n = np.stack([-u[:, 1], u[:, 0]], axis=1)                    # (M, 2) unit normals
+    a, u, n, L = walls
     p0, v0, t0 = P.copy(), Vp.copy(), np.zeros(N)                # each leg's start
     T = float(t[-1])
     for _ in range(bounces):
@@ -802,7 +801,8 @@ def ttc_observation_control(obs: Observation, robot: RobotProfile, settings: TTC
     relaxed = np.array([p.id in relaxed_ids for p in obs.people], bool)
     v, w, info = ttc_control(r.position[0], r.position[1], r.heading, obs.v, obs.omega, robot,
                              P, Vp, radii, obs.walls, r.goal, obs.dt, settings, direction,
-                             relaxed, speed_cap, navigation, previous, group_labels(obs))
+                             relaxed, speed_cap, navigation, previous,
+                             group_labels(obs) if settings.predict_walls else None)
     return Command(v, w, mode=info["mode"]), info
 
 
