@@ -65,13 +65,16 @@ _NO_DEVIATION = frozenset({"solvers", "eval-groups"})
 
 
 def _warm_up(command: str) -> None:
-    """Load the compiled exact solver before the command runs, so that no solve on a control
-    path pays for it (issue 15; ``COMET_OPT_WARMUP=0`` skips it). Without numba, nothing."""
+    """Load the compiled exact solver and planner kernels before the command runs, so that no
+    solve or control tick pays for it (issues 12 and 15; ``COMET_OPT_WARMUP=0`` skips it).
+    Without numba, nothing."""
     if command in _NO_DEVIATION or os.environ.get("COMET_OPT_WARMUP", "1") == "0":
         return
+    from comet_opt.planners.kernels import warm_up as warm_up_planners
     from comet_opt.solvers.exact import warm_up
 
     warm_up()
+    warm_up_planners()
 
 
 def main(argv: list[str] | None = None) -> int:

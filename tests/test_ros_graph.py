@@ -100,11 +100,12 @@ class World:
 
     def __init__(self, context, scenario: str, cmd_type: str = "TwistStamped",
                  node_params: dict | None = None, planner_node: bool = True,
-                 crowd_params: dict | None = None) -> None:
+                 crowd_params: dict | None = None, wall_period: float = 0.004) -> None:
         self.sc = SCENARIOS[scenario]
         x, y, th = self.sc.start
+        # the clock: 1/25 s of simulated time every wall_period (10x real time by default)
         self.robot = FakeTurtleBot(context=context, parameter_overrides=_p(
-            publish_clock=True, rate=25.0, wall_period=0.004, x=x, y=y, theta=th,
+            publish_clock=True, rate=25.0, wall_period=wall_period, x=x, y=y, theta=th,
             cmd_type=cmd_type, cmd_topic="/cmd_vel"))
         crowd = {"use_sim_time": True, "scenario": scenario, "rate": 10.0, "shuffle": True,
                  **(crowd_params or {})}
@@ -385,8 +386,13 @@ def _planner_command() -> list[str]:
 
 
 def test_node_runs_as_a_separate_process(ctx, ros_env):
-    """``comet_planner`` (the ros2-run entry point) in its own process, config/turtlebot4.yaml."""
-    world = World(ctx, "empty", planner_node=False)
+    """``comet_planner`` (the ros2-run entry point) in its own process, config/turtlebot4.yaml.
+
+    The clock runs at real time here: a node in another process cannot keep up with a clock
+    ten times faster than the wall whenever the machine is busy (the other xdist worker, the
+    node's own start), and every wall hiccup of 0.1 s was a second of simulated driving
+    without a command; it overshot the goal (0.4-0.5 m) in loaded runs of ``make test``."""
+    world = World(ctx, "empty", planner_node=False, wall_period=0.04)
     cmd = _planner_command() + [
         "--ros-args", "--params-file", str(ROS_DIR / "config" / "turtlebot4.yaml"),
         "-p", "use_sim_time:=true", "-p", "cmd_topic:=/cmd_vel"]

@@ -6,6 +6,7 @@ says otherwise. Objects are immutable; arrays are stored as read-only float arra
 
 from __future__ import annotations
 
+import math
 import numbers
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -13,6 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError
+
+_F8 = np.dtype(float)
 
 __all__ = ["Face", "Person", "RobotState", "Group", "as_vector", "wrap_angle", "check_people",
            "check_robot"]
@@ -39,6 +42,11 @@ def as_vector(value, size: int, name: str) -> np.ndarray:
         (a ``ValueError``) naming ``name`` when the value has the wrong shape or is not
         finite.
     """
+    if type(value) is np.ndarray and value.dtype == _F8 and value.shape == (size,) \
+            and all(map(math.isfinite, value.tolist())):
+        arr = value.view()           # the common case, checked without numpy reductions
+        arr.setflags(write=False)
+        return arr
     if isinstance(value, (str, bytes, dict)) or value is None:
         raise InputError(f"{name}: expected {size} numbers, got {type(value).__name__}")
     try:

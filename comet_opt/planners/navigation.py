@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["NavigationFunction", "NavigationCache", "navigation_function", "STEPS_16"]
+__all__ = ["NavigationFunction", "NavigationCache", "navigation_function", "grid_distances",
+           "grid_distances_scipy", "STEPS_16"]
 
 #: Grid moves of the 16-connected neighbourhood (one of each pair of opposite moves).
 STEPS_16 = ((0, 1), (1, 0), (1, 1), (1, -1), (1, 2), (2, 1), (1, -2), (2, -1))
@@ -57,6 +58,17 @@ class NavigationFunction:
         """Path length to the goal (m) at the points ``(X, Y)`` (any shape)."""
         X = np.asarray(X, float)
         Y = np.asarray(Y, float)
+        if self.values is not None:
+            from .kernels import compiled
+
+            kern = compiled()
+            if kern is not None and X.shape == Y.shape:      # the same bits, compiled
+                out = kern.nav_lookup(np.ascontiguousarray(X).ravel(),
+                                      np.ascontiguousarray(Y).ravel(), float(self.goal[0]),
+                                      float(self.goal[1]), float(self.origin[0]),
+                                      float(self.origin[1]), float(self.resolution),
+                                      np.ascontiguousarray(self.values, float))
+                return out.reshape(X.shape)
         euclid = np.hypot(self.goal[0] - X, self.goal[1] - Y)
         if self.values is None:
             return euclid
@@ -93,8 +105,6 @@ def navigation_function(goal: np.ndarray, robot: np.ndarray, centres: np.ndarray
     wall. Without discs it is the straight-line distance (no grid).
     """
     from scipy.ndimage import distance_transform_edt
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import dijkstra
 
     goal = np.asarray(goal, float)
     C = np.asarray(centres, float).reshape(-1, 2)
@@ -119,6 +129,41 @@ def navigation_function(goal: np.ndarray, robot: np.ndarray, centres: np.ndarray
     gi = int(round((goal[0] - lo[0]) / resolution))
     gj = int(round((goal[1] - lo[1]) / resolution))
     blocked[gi, gj] = False
+    dist = grid_distances(blocked, (gi, gj), resolution)
+    # blocked (and unreachable) cells: the nearest reachable cell's value plus the way to it
+    bad = ~np.isfinite(dist)
+    if bad.any() and (~bad).any():
+        d_near, (ni, nj) = distance_transform_edt(bad, return_indices=True)
+        dist = np.where(bad, dist[ni, nj] + resolution * d_near, dist)
+    return NavigationFunction(goal, np.array([lo[0], lo[1]]), resolution, dist)
+
+
+def grid_distances(blocked: np.ndarray, source: tuple[int, int], resolution: float
+                   ) -> np.ndarray:
+    """Dijkstra's path length (m) from cell ``source`` over the free cells of ``blocked``
+    ``(H, W)`` on the 16-connected grid (:data:`STEPS_16` both ways, ``resolution`` (m) per
+    unit step), ``inf`` where unreachable; compiled when numba is installed
+    (:mod:`comet_opt.planners.kernels`), else :func:`grid_distances_scipy`: the same bits."""
+    from .kernels import compiled
+
+    kern = compiled()
+    if kern is None:
+        return grid_distances_scipy(blocked, source, resolution)
+    steps = np.array(STEPS_16 + tuple((-a, -b) for a, b in STEPS_16), np.int64)
+    w = np.array([resolution * math.hypot(int(a), int(b)) for a, b in steps])
+    return kern.grid_dijkstra(np.ascontiguousarray(blocked, bool),
+                              np.array(source, np.int64), steps[:, 0].copy(),
+                              steps[:, 1].copy(), w)
+
+
+def grid_distances_scipy(blocked: np.ndarray, source: tuple[int, int], resolution: float
+                         ) -> np.ndarray:
+    """:func:`grid_distances` with ``scipy.sparse.csgraph.dijkstra`` (the reference)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    H, W = blocked.shape
+    gi, gj = source
     idx = np.arange(H * W).reshape(H, W)
     rows, cols, wts = [], [], []
     for di, dj in STEPS_16:
@@ -130,13 +175,7 @@ def navigation_function(goal: np.ndarray, robot: np.ndarray, centres: np.ndarray
         wts.append(np.full(int(ok.sum()), resolution * math.hypot(di, dj)))
     graph = coo_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))),
                        shape=(H * W, H * W)).tocsr()
-    dist = dijkstra(graph, directed=False, indices=int(idx[gi, gj])).reshape(H, W)
-    # blocked (and unreachable) cells: the nearest reachable cell's value plus the way to it
-    bad = ~np.isfinite(dist)
-    if bad.any() and (~bad).any():
-        d_near, (ni, nj) = distance_transform_edt(bad, return_indices=True)
-        dist = np.where(bad, dist[ni, nj] + resolution * d_near, dist)
-    return NavigationFunction(goal, np.array([lo[0], lo[1]]), resolution, dist)
+    return dijkstra(graph, directed=False, indices=int(idx[gi, gj])).reshape(H, W)
 
 
 class NavigationCache:

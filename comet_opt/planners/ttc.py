@@ -76,11 +76,13 @@ from comet_opt.core.planning import Command, Observation, check_observation
 from comet_opt.models.profiles import RobotProfile
 
 from .base import BasePlanner, PlannerContext, PlannerOptions
+from .kernels import compiled
 from .navigation import NavigationCache
 
 __all__ = ["TTCSettings", "TTCPlanner", "PredictedScene", "calc_horizon", "sample_targets",
-           "track_targets", "predict_people_along", "calc_reach", "calc_person_gap_minima",
-           "calc_wall_gaps", "calc_time_to_collision", "calc_arrival",
+           "track_targets", "track_targets_numpy", "predict_people_along", "calc_reach",
+           "calc_person_gap_minima", "calc_wall_gaps", "calc_wall_gaps_numpy",
+           "calc_time_to_collision", "calc_arrival",
            "calc_goal_progress", "calc_costs", "calc_rollout_costs", "ttc_control",
            "ttc_observation_control", "standing_navigation", "person_radii", "group_labels",
            "TTCOptions"]
@@ -266,7 +268,26 @@ def track_targets(x, y, heading, v, omega, psi: np.ndarray, u: np.ndarray,
                   steps: np.ndarray, max_v: float, max_reverse: float, max_omega: float,
                   max_accel: float, max_alpha: float, turn_time_constant: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Roll every target out under the robot's limits.
+    """Roll every target out under the robot's limits (:func:`track_targets_numpy`, whose
+    docstring says how); from one start state the compiled kernel runs when numba is installed
+    (:mod:`comet_opt.planners.kernels`), with the same result bit for bit."""
+    kern = compiled()
+    if kern is None or not all(np.ndim(a) == 0 for a in (x, y, heading, v, omega)):
+        return track_targets_numpy(x, y, heading, v, omega, psi, u, steps, max_v, max_reverse,
+                                   max_omega, max_accel, max_alpha, turn_time_constant)
+    hp, inv = np.unique(np.asarray(psi, float), return_inverse=True)
+    return kern.track(float(x), float(y), float(heading), float(v), float(omega), hp,
+                      inv.astype(np.int64).ravel(), np.asarray(u, float).ravel(),
+                      np.asarray(steps, float).ravel(), float(max_v), float(max_reverse),
+                      float(max_omega), float(max_accel), float(max_alpha),
+                      1.0 / turn_time_constant)
+
+
+def track_targets_numpy(x, y, heading, v, omega, psi: np.ndarray, u: np.ndarray,
+                        steps: np.ndarray, max_v: float, max_reverse: float, max_omega: float,
+                        max_accel: float, max_alpha: float, turn_time_constant: float
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Roll every target out under the robot's limits (the numpy reference).
 
     Per step of length ``h = steps[k]`` (s): the heading error ``e = psi - theta`` asks for
     ``omega = e / turn_time_constant``, at most ``max_omega`` (rad/s) and at most
@@ -468,6 +489,22 @@ def calc_person_gap_minima(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
     relevant = np.flatnonzero((lower < need[None, :]).any(axis=0))
     c_keep = contact[keep]
     same = c_keep.size > 0 and np.ptp(c_keep) <= 1e-12
+    kern = compiled()
+    if kern is not None:
+        z = np.zeros((1, 1))
+        VC, VS, moving = motion if motion is not None else (z, z, np.zeros((1, 1), bool))
+        G, CC, F = kern.person_gaps(
+            np.ascontiguousarray(X, float), np.ascontiguousarray(Y, float),
+            np.ascontiguousarray(predicted[:, :, 0]), np.ascontiguousarray(predicted[:, :, 1]),
+            np.asarray(thr, float), np.asarray(contact, float), np.asarray(keep, bool),
+            relevant.astype(np.int64), bool(same), VC, VS, np.asarray(moving, bool),
+            motion is not None)
+        if same:
+            C = np.sqrt(CC) - float(c_keep[0])
+        else:
+            C = CC
+        C = np.where(C > clearance_margin, np.inf, C)
+        return G, C, (F if motion is not None else None)
     F = None
     if motion is not None:
         F = np.full((S, K1), np.inf)
@@ -497,7 +534,19 @@ def calc_person_gap_minima(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
 def calc_wall_gaps(X: np.ndarray, Y: np.ndarray, walls: np.ndarray, radius: float
                    ) -> np.ndarray:
     """Smallest gap (m) between the robot disc (``radius``) at every sample and any wall
-    segment ``[[x0, y0], [x1, y1]]`` of ``walls`` (shape ``(M, 2, 2)``); shape of ``X``."""
+    segment ``[[x0, y0], [x1, y1]]`` of ``walls`` (shape ``(M, 2, 2)``); shape of ``X``.
+    Compiled when numba is installed (the same bits as :func:`calc_wall_gaps_numpy`)."""
+    walls = np.asarray(walls, float).reshape(-1, 2, 2)
+    kern = compiled()
+    if kern is None or walls.shape[0] == 0 or np.ndim(X) != 2:
+        return calc_wall_gaps_numpy(X, Y, walls, radius)
+    return kern.wall_gaps(np.ascontiguousarray(X, float), np.ascontiguousarray(Y, float),
+                          np.ascontiguousarray(walls), float(radius))
+
+
+def calc_wall_gaps_numpy(X: np.ndarray, Y: np.ndarray, walls: np.ndarray, radius: float
+                         ) -> np.ndarray:
+    """:func:`calc_wall_gaps` in numpy (the reference)."""
     walls = np.asarray(walls, float).reshape(-1, 2, 2)
     if walls.shape[0] == 0:
         return np.full(X.shape, np.inf)

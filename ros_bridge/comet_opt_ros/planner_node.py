@@ -158,6 +158,7 @@ class CometPlannerNode(Node):
                   for n in self.list_parameters([], 0).names}
         self.settings = PlannerNodeSettings.from_parameters(values)
         self.planner = build_planner(self.settings)
+        self._warm_up()
         s = self.settings
         self._watchdog = Watchdog(s.odom_timeout,
                                   None if s.people_source == "none" else s.people_timeout)
@@ -409,6 +410,19 @@ class CometPlannerNode(Node):
                     self._people_alarm is None or people_rx is None
                     or now - people_rx < self._alarm_after(s.people_timeout)):
                 self._watch.cancel()
+
+    def _warm_up(self) -> None:
+        """Load the compiled kernels (exact solver, planner rollouts; numba's disk cache, or a
+        compile when there is none) before the first tick, so that no tick on the control path
+        waits for them; without numba, nothing."""
+        from comet_opt.planners.kernels import warm_up as warm_up_planners
+        from comet_opt.solvers.exact import warm_up
+
+        t0 = time.monotonic()
+        warm_up()
+        compiled = warm_up_planners()
+        self.get_logger().info(f"kernels {'compiled' if compiled else 'numpy'}, loaded in "
+                               f"{time.monotonic() - t0:.2f} s")
 
     def control_step(self) -> None:
         """One command tick (module docstring): a stop, a brake or a plan request."""
