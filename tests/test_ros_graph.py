@@ -164,8 +164,9 @@ class World:
                 last[0] = self.robot.sim_time
             return False
 
-        # a separate process needs a few wall seconds to start (imports, discovery)
-        assert self.spin_until(accepted, sim_timeout=600.0, wall_timeout=30.0), \
+        # a separate process needs a few wall seconds to start (imports, discovery, and on a
+        # fresh numba cache the kernels' compile, about 25 s on these machines)
+        assert self.spin_until(accepted, sim_timeout=600.0, wall_timeout=90.0), \
             "goal never reached the node"
 
     def commands(self) -> np.ndarray:
@@ -420,6 +421,7 @@ def test_node_runs_as_a_separate_process(ctx, ros_env):
         out = proc.communicate(timeout=5)[0].decode(errors="replace")
         world.close()
     assert "dwa-comet on turtlebot4" in out
+    assert "kernels compiled, loaded in" in out        # before the first tick (docs/ros.md)
 
 
 _FLOODER = """
@@ -500,7 +502,7 @@ def test_separate_node_never_blocks_on_a_10000_pose_flood(ctx, ros_env, tmp_path
         goal = PoseStamped()
         goal.header.frame_id = "odom"
         goal.pose.position.x = 50.0
-        end = time.monotonic() + 30.0
+        end = time.monotonic() + 90.0        # start-up (a fresh numba cache compiles ~25 s)
         while time.monotonic() < end and not any(v > 0.1 for _, v, _ in received):
             goal_pub.publish(goal)
             people_pub.publish(small)
