@@ -82,10 +82,10 @@ def main(argv: list[str] | None = None) -> int:
     failure at run time)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    _warm_up(args.command)
     name = f"comet-opt {args.command}"
     debug = os.environ.get("COMET_OPT_DEBUG", "") not in ("", "0")
     try:
+        _warm_up(args.command)
         return int(args._run(args) or 0)
     except (InputError, SolverNotFound, ValueError, KeyError, OSError) as exc:
         if debug:

@@ -150,3 +150,27 @@ def test_navigation_lookup_is_the_numpy_one_bit_for_bit(numpy_kernels):
         Y = rng.uniform(y_lo - 2, y_hi + 2, (40, 7))
         X[0, :3], Y[0, :3] = [x_lo, x_hi, x_hi], [y_lo, y_hi, y_lo]
         assert np.array_equal(nf(X, Y), numpy_kernels(nf, X, Y)), case
+
+
+def test_the_kernel_choice_is_checked(monkeypatch):
+    assert kernels.choice({}) == "compiled"
+    assert kernels.choice({"COMET_OPT_KERNELS": " NumPy "}) == "numpy"
+    with pytest.raises(ValueError, match="COMET_OPT_KERNELS: must be one of compiled, numpy"):
+        kernels.choice({"COMET_OPT_KERNELS": "nmupy"})
+
+
+def test_a_mistyped_kernel_choice_stops_the_command_line(tmp_path):
+    """Exit 2, one line naming the variable, nothing written."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, COMET_OPT_KERNELS="nmupy")
+    out = tmp_path / "sim"
+    proc = subprocess.run([sys.executable, "-m", "comet_opt.cli", "simulate", "--preset",
+                           "smoke", "--out", str(out)], capture_output=True, text=True,
+                          env=env, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "COMET_OPT_KERNELS: must be one of" in lines[0], lines
+    assert proc.stdout == "" and not out.exists()

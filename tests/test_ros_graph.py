@@ -39,7 +39,7 @@ from comet_opt.models.profiles import get_profile  # noqa: E402
 from comet_opt_ros.fake_crowd import SCENARIOS, FakeCrowd  # noqa: E402
 from comet_opt_ros.fake_turtlebot import FakeTurtleBot  # noqa: E402
 from comet_opt_ros.planner_node import CometPlannerNode  # noqa: E402
-from comet_opt_ros.settings import PlannerNodeSettings, flatten_ros_yaml  # noqa: E402
+from comet_opt_ros.settings import NODE_NAME, PlannerNodeSettings, flatten_ros_yaml  # noqa: E402
 
 ROS_DIR = Path(__file__).resolve().parents[1] / "ros_bridge"
 #: The TurtleBots with a config/<robot>.yaml (the launch file's ``robot`` choices).
@@ -384,6 +384,22 @@ def _planner_command() -> list[str]:
     if exe.exists() or shutil.which("comet_planner"):
         return [str(exe) if exe.exists() else shutil.which("comet_planner")]
     return [sys.executable, "-m", "comet_opt_ros.planner_node"]
+
+
+@pytest.mark.parametrize("env, message", [
+    ({"COMET_OPT_KERNELS": "nmupy"}, "COMET_OPT_KERNELS: must be one of compiled, numpy"),
+    ({}, "robot_profile: unknown profile 'turtlebot9'"),
+])
+def test_node_refuses_bad_settings_with_exit_2(ros_env, env, message):
+    """A mistyped setting (a parameter, or the kernels' environment variable) ends the node at
+    start with exit 2 and one line that names it; it never drives."""
+    cmd = _planner_command()
+    if not env:
+        cmd += ["--ros-args", "-p", "robot_profile:=turtlebot9"]
+    proc = subprocess.run(cmd, env={**os.environ, **env}, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert f"{NODE_NAME}: invalid parameter: " in proc.stderr and message in proc.stderr
 
 
 def test_node_runs_as_a_separate_process(ctx, ros_env):

@@ -14,15 +14,38 @@ import importlib.util
 import os
 import warnings
 
-__all__ = ["compiled", "warm_up"]
+from comet_opt.core.errors import InputError
+
+__all__ = ["CHOICES", "choice", "compiled", "warm_up"]
 
 _LOADED: list = []
+
+
+#: The values ``COMET_OPT_KERNELS`` takes: the compiled kernels when numba is installed
+#: (unset, empty, ``compiled``) or the numpy reference (``numpy``).
+CHOICES = ("compiled", "numpy")
+
+
+def choice(environ=os.environ) -> str:
+    """``COMET_OPT_KERNELS`` read: ``compiled`` (also when unset or empty) or ``numpy``.
+
+    Raises
+    ------
+    InputError
+        Naming the variable, for any other value (a typo must not silently pick one).
+    """
+    raw = environ.get("COMET_OPT_KERNELS", "")
+    value = raw.strip().lower() or "compiled"
+    if value not in CHOICES:
+        raise InputError(f"COMET_OPT_KERNELS: must be one of {', '.join(CHOICES)} (or unset), "
+                         f"got {raw!r}")
+    return value
 
 
 def compiled():
     """The compiled kernels' module, or None (numba missing, broken, or
     ``COMET_OPT_KERNELS=numpy``); loaded on first use and kept."""
-    if os.environ.get("COMET_OPT_KERNELS", "").strip().lower() == "numpy":
+    if choice() == "numpy":
         return None
     if not _LOADED:
         mod = None

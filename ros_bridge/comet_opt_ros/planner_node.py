@@ -419,8 +419,11 @@ class CometPlannerNode(Node):
         from comet_opt.solvers.exact import warm_up
 
         t0 = time.monotonic()
+        try:
+            compiled = warm_up_planners()
+        except ValueError as exc:            # COMET_OPT_KERNELS mistyped: named, exit 2
+            raise SettingsError(str(exc)) from None
         warm_up()
-        compiled = warm_up_planners()
         self.get_logger().info(f"kernels {'compiled' if compiled else 'numpy'}, loaded in "
                                f"{time.monotonic() - t0:.2f} s")
 
