@@ -174,3 +174,24 @@ def test_a_mistyped_kernel_choice_stops_the_command_line(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "COMET_OPT_KERNELS: must be one of" in lines[0], lines
     assert proc.stdout == "" and not out.exists()
+
+
+def test_without_numba_the_numpy_code_runs(monkeypatch):
+    """numba missing (find_spec None): no kernels, the planners still plan."""
+    import importlib.util
+
+    from comet_opt.core.planning import Observation
+    from comet_opt.core.types import Person, RobotState
+    from comet_opt.models.profiles import get_profile
+    from comet_opt.planners import PlannerContext, make_planner
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "numba" else real(name, *a))
+    monkeypatch.setattr(kernels, "_LOADED", [])
+    assert kernels.compiled() is None and not kernels.warm_up()
+    obs = Observation.of(0.0, RobotState([0.0, 0.0], 0.0, [0.3, 0.0], [8.0, 0.0]), 0.0,
+                         (Person(1, [2.0, 0.1], [-1.0, 0.0]),), None,
+                         np.zeros((0, 2, 2)), 0.2)
+    cmd = make_planner("ttc-comet", PlannerContext(get_profile("turtlebot2"), 0.2)).step(obs)
+    assert math.isfinite(cmd.v) and math.isfinite(cmd.omega)
