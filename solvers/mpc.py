@@ -132,6 +132,31 @@ def _kernels():
 _CLIP_TOL = 1e-6    # a command changed by more than this is reported as clipped
 
 
+# Complex arithmetic in real operations. numpy's complex ``abs`` and ``*`` have SIMD kernels
+# (AVX2 / AVX-512, with fused multiply-adds) whose last bits differ from its scalar loops, so
+# the MPC's trials depended on the CPU they ran on; real multiplies, adds and the C library's
+# ``hypot`` give the same bits everywhere (tests/test_mpc.py runs a trial with numpy's SIMD
+# kernels off and on).
+def _cabs(z: np.ndarray) -> np.ndarray:
+    """``|z|``."""
+    return np.hypot(z.real, z.imag)
+
+
+def _cdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``Re(conj(a) b)``: the dot product of the vectors ``a`` and ``b``."""
+    return a.real * b.real + a.imag * b.imag
+
+
+def _cmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a b``."""
+    re = a.real * b.real - a.imag * b.imag
+    im = a.real * b.imag + a.imag * b.real
+    out = np.empty(re.shape, complex)
+    out.real = re
+    out.imag = im
+    return out
+
+
 def _module_ok(name: str) -> bool:
     try:
         __import__(name)
@@ -472,10 +497,10 @@ def select_halfspaces(points: np.ndarray, A: np.ndarray, b: np.ndarray, V: np.nd
     Vc = V[..., 0] + 1j * V[..., 1]
     Dc = (W[..., 0] + 1j * W[..., 1]) - Vc
     dd = np.maximum(Dc.real ** 2 + Dc.imag ** 2, 1e-18)
-    s = (np.conj(Ac) * Pc).real - b                                    # (K, M, E)
+    s = _cdot(Ac, Pc) - b                                              # (K, M, E)
     K, M, E = s.shape
     rel = Pc - Vc
-    t = np.clip((np.conj(Dc) * rel).real / dd, 0.0, 1.0)
+    t = np.clip(_cdot(Dc, rel) / dd, 0.0, 1.0)
     ex = rel - t * Dc                                                  # p - q per edge
     d2 = ex.real ** 2 + ex.imag ** 2
     rows = np.arange(K * M) * E
@@ -489,7 +514,7 @@ def select_halfspaces(points: np.ndarray, A: np.ndarray, b: np.ndarray, V: np.nd
     n_face = np.broadcast_to(Ac, s.shape).reshape(-1)[iface]
     b_face = np.broadcast_to(b, s.shape).reshape(-1)[iface]
     nc = np.where(outside, e_near / np.where(outside, dist, 1.0), n_face)
-    c0 = np.where(outside, (np.conj(nc) * q).real, b_face)
+    c0 = np.where(outside, _cdot(nc, q), b_face)
     n = np.stack([nc.real, nc.imag], axis=-1).reshape(K, M, 2)
     return n, c0.reshape(K, M) + margin
 
@@ -737,29 +762,29 @@ class MPCController:
         else:
             rows[:] = (0.0, 0.0, -1.0)
             D = (X_guess[1:, 0] + 1j * X_guess[1:, 1])[:, None] - Q
-            dist = np.abs(D)
+            dist = _cabs(D)
             small = dist <= 1e-9
             if small.any():     # guess on a centre: from the robot, else against the heading
                 D0 = (x0[0] + 1j * x0[1]) - Q
-                D = np.where(small, np.where(np.abs(D0) > 1e-9, D0,
+                D = np.where(small, np.where(_cabs(D0) > 1e-9, D0,
                                              -np.exp(1j * x0[2]) * 1e-9), D)
-                dist = np.abs(D)
+                dist = _cabs(D)
             n = D / dist
             e = REF[2] + 1j * REF[3]                                       # (N,)
-            weak = np.abs(e) < 0.1
+            weak = _cabs(e) < 0.1
             if weak.any():
                 e = np.where(weak, np.exp(1j * X_guess[1:, 2]), e)
-            e = e / np.abs(e)
-            z = n * np.conj(e)[:, None]          # n in the frame of e: (n . e, e x n)
+            e = e / _cabs(e)
+            z = _cmul(n, np.conj(e)[:, None])    # n in the frame of e: (n . e, e x n)
             side = np.where(z.imag > 0.0, 1.0, -1.0)                       # tie: keep right
             # angle from n to the lane normal side * perp(e), and the largest allowed turn
             to_lane = np.arccos(np.clip(side * z.imag, -1.0, 1.0))
             gamma = np.arccos(np.clip(R[None] / dist, 0.0, 1.0))
             beta = -side * np.where(z.real < 0.0, np.minimum(to_lane, 0.9 * gamma), 0.0)
-            n = n * np.exp(1j * beta)
+            n = _cmul(n, np.exp(1j * beta))
             rows[:, :nc, 0] = n.real
             rows[:, :nc, 1] = n.imag
-            rows[:, :nc, 2] = (np.conj(n) * Q).real + R
+            rows[:, :nc, 2] = _cdot(n, Q) + R
         return rows.reshape(N, 3 * P).T.copy(), chosen.tolist()
 
     def _standstill_kick(self, U_guess: np.ndarray, X_guess: np.ndarray,

@@ -47,8 +47,28 @@ def answers(n: int = 300, seed: int = 0) -> list[list]:
     return out
 
 
+def trial_digests(planners: list[str], peds: int = 30, seed: int = 1) -> dict[str, str]:
+    """SHA-256 of each planner's corridor trial (positions, headings, speeds, commands)."""
+    import hashlib
+
+    import numpy as np
+
+    from comet_opt.evaluation.trials import EvalConfig, TrialSpec, simulate_spec
+
+    out = {}
+    for name in planners:
+        tr = simulate_spec(TrialSpec("corridor", peds, name, seed), EvalConfig())
+        h = hashlib.sha256()
+        for a in (tr.position, tr.heading, tr.v, tr.w, tr.command):
+            h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+        out[name] = h.hexdigest()
+    return out
+
+
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "answers":
         print(json.dumps(answers(int(sys.argv[2]), int(sys.argv[3]))))
+    elif len(sys.argv) > 1 and sys.argv[1] == "trials":
+        print(json.dumps(trial_digests(sys.argv[2].split(","))))
     else:
         print(" ".join(features_to_disable()))

@@ -21,7 +21,7 @@ from exact_paths import EXACT_SOLVERS
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scenes import random_problem
-from simd import answers, features_to_disable
+from simd import answers, features_to_disable, trial_digests
 
 from comet_opt.solvers import DeviationProblem, Zone
 from comet_opt.solvers.batched import solve_many
@@ -134,3 +134,15 @@ def test_answers_do_not_depend_on_numpy_simd_kernels():
         assert (f1 is None) == (f2 is None)
         if f1 is not None:
             assert abs(f1 - f2) <= 1e-12
+
+
+def test_trials_do_not_depend_on_numpy_simd_kernels():
+    """A 30-person corridor trial of each planner family, in a process with numpy's AVX2 /
+    AVX-512 kernels off: the same trajectory and commands to the last bit (the MPC's complex
+    arithmetic used numpy's SIMD ``abs`` and ``*`` and did not, before)."""
+    planners = ["dwa-comet", "ttc-comet", "mpc-comet"]
+    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=" ".join(features_to_disable()))
+    proc = subprocess.run([sys.executable, str(HERE / "simd.py"), "trials", ",".join(planners)],
+                          cwd=HERE, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == trial_digests(planners)
