@@ -257,6 +257,9 @@ def main(argv=None) -> int:
     import daqp
 
     t_warm = warm_up()
+    from comet_opt.solvers import exact_numba
+
+    t_warm += exact_numba.warm_up(batched=True)     # no batched row pays for a load
     rng = np.random.default_rng(0)
     rows, pool = [], {name: [] for name in ("exact", "exact-cold", "exact-numpy", "daqp-qp")}
     by_zones: dict[int, list] = {n: [] for n in ZONES}

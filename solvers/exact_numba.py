@@ -741,9 +741,11 @@ def max_threads() -> int:
     return int(numba.config.NUMBA_NUM_THREADS)
 
 
-def warm_up() -> float:
-    """Load (or, the first time on a machine, compile) the kernels of the control path (one
-    problem, batches on the calling thread, packing); returns seconds taken."""
+def warm_up(batched: bool = False) -> float:
+    """Load (or, the first time on a machine, compile) the kernel of the control path (one
+    problem), and with ``batched`` the batch kernels too (batches on the calling thread,
+    packing; otherwise they load on the first batch, a compile of about 8 s the first time on
+    a machine); returns seconds taken."""
     import time
 
     t0 = time.perf_counter()
@@ -753,6 +755,8 @@ def warm_up() -> float:
     rec = np.concatenate([head, [0.0, 4.0, 1.0, 0.0], edges.ravel()])
     rec.setflags(write=False)                    # records are read-only (exact.record)
     solve_record(rec, np.empty(12))
+    if not batched:
+        return time.perf_counter() - t0
     path = rec.copy()
     path[8] = 1.0
     buf = np.concatenate([rec, path])
