@@ -10,6 +10,9 @@ LOCK    := requirements.lock
 EXTRAS  := test,plot,qp,global,sim,bench,dask,perception,realsense,torch,ros,yaml,mcap,ros-dev,fast
 STAMP   := $(VENV)/.installed-$(shell cat pyproject.toml ros_bridge/setup.py $(LOCK) 2>/dev/null | cksum | cut -d' ' -f1)
 comma   := ,
+# What the main job (`make run`) needs; `make test` installs every extra above.
+RUN_EXTRAS := plot,sim,fast
+RUN_STAMP  := $(VENV)/.run-installed-$(shell cat pyproject.toml $(LOCK) 2>/dev/null | cksum | cut -d' ' -f1)
 
 # $(call logged,COMMAND): run COMMAND with its output appended to $(LOG); on failure print the
 # end of the log and stop.
@@ -48,7 +51,13 @@ $(STAMP): $(BIN)/python pyproject.toml $(LOCK)
 
 venv: sysdeps $(STAMP)
 
-run: sysdeps $(STAMP)
+$(RUN_STAMP): $(BIN)/python pyproject.toml $(LOCK)
+	@echo "install: comet-opt [$(RUN_EXTRAS)] with the versions of $(LOCK) (make test adds the rest)"
+	@$(call logged,$(BIN)/python -m pip install -e ".[$(RUN_EXTRAS)]" -c $(LOCK))
+	@rm -f $(VENV)/.run-installed-*
+	@touch $(RUN_STAMP)
+
+run: $(RUN_STAMP)
 	@echo "example: the built-in crowded scene -> out/example/"
 	@$(BIN)/comet-opt example --out out/example
 	@echo "simulate: the corridor at 10, 30, 50 people, every built-in planner -> out/simulate/report.md"
