@@ -135,8 +135,8 @@ _CLIP_TOL = 1e-6    # a command changed by more than this is reported as clipped
 # Complex arithmetic in real operations. numpy's complex ``abs`` and ``*`` have SIMD kernels
 # (AVX2 / AVX-512, with fused multiply-adds) whose last bits differ from its scalar loops, so
 # the MPC's trials depended on the CPU they ran on; real multiplies, adds and the C library's
-# ``hypot`` give the same bits everywhere (tests/test_mpc.py runs a trial with numpy's SIMD
-# kernels off and on).
+# ``hypot`` give the same bits everywhere (tests/test_geometry_properties.py runs a trial with
+# numpy's SIMD kernels off and compares it bit for bit).
 def _cabs(z: np.ndarray) -> np.ndarray:
     """``|z|``."""
     return np.hypot(z.real, z.imag)

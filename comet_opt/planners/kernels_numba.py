@@ -213,7 +213,6 @@ def grid_dijkstra(blocked, source, di, dj, w):
     done = np.zeros(n, np.bool_)
     heap_d = np.empty(16 * n + 1)           # a binary heap of (distance, cell), lazy deletion
     heap_c = np.empty(16 * n + 1, np.int64)
-    size = 0
     src = source[0] * Wd + source[1]
     dist[src] = 0.0
     heap_d[0] = 0.0

@@ -478,9 +478,6 @@ def calc_person_gap_minima(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
     ``(S, K + 1)`` arrays (no ``(S, K + 1, N)`` array is formed).
     """
     S, K1 = X.shape
-    G = np.full((S, K1), np.inf)
-    C2 = np.full((S, K1), np.inf)             # squared distance, when every contact is equal
-    C = np.full((S, K1), np.inf)
     x0, y0 = X[0, 0], Y[0, 0]
     reach = calc_reach(X, Y)                                             # (K+1,)
     d_start = np.hypot(predicted[:, :, 0] - x0, predicted[:, :, 1] - y0)  # (K+1, N)
@@ -499,34 +496,29 @@ def calc_person_gap_minima(X: np.ndarray, Y: np.ndarray, predicted: np.ndarray,
             np.asarray(thr, float), np.asarray(contact, float), np.asarray(keep, bool),
             relevant.astype(np.int64), bool(same), VC, VS, np.asarray(moving, bool),
             motion is not None)
-        if same:
-            C = np.sqrt(CC) - float(c_keep[0])
-        else:
-            C = CC
-        C = np.where(C > clearance_margin, np.inf, C)
-        return G, C, (F if motion is not None else None)
-    F = None
-    if motion is not None:
-        F = np.full((S, K1), np.inf)
-        VC, VS, moving = motion
-    for j in relevant:
-        dx = X - predicted[None, :, j, 0]
-        dy = Y - predicted[None, :, j, 1]
-        d2 = dx * dx + dy * dy
-        t = float(thr[j])
-        g = (d2 - t * t) * (0.5 / t)
-        np.minimum(G, g, out=G)
-        if F is not None and g.min() < 0.0:     # only people some rollout meets count
-            # the robot drives into j: moving, with a velocity component towards j
-            towards = moving & ((VC * dx + VS * dy) < 0.0)
-            np.minimum(F, np.where(towards, g, np.inf), out=F)
-        if keep[j]:
-            if same:
-                np.minimum(C2, d2, out=C2)
-            else:
-                np.minimum(C, np.sqrt(d2) - contact[j], out=C)
-    if same:
-        C = np.sqrt(C2) - float(c_keep[0])
+        if motion is None:
+            F = None
+    else:
+        G = np.full((S, K1), np.inf)
+        CC = np.full((S, K1), np.inf)     # squared distances if every contact is equal, else gaps
+        F = None
+        if motion is not None:
+            F = np.full((S, K1), np.inf)
+            VC, VS, moving = motion
+        for j in relevant:
+            dx = X - predicted[None, :, j, 0]
+            dy = Y - predicted[None, :, j, 1]
+            d2 = dx * dx + dy * dy
+            t = float(thr[j])
+            g = (d2 - t * t) * (0.5 / t)
+            np.minimum(G, g, out=G)
+            if F is not None and g.min() < 0.0:     # only people some rollout meets count
+                # the robot drives into j: moving, with a velocity component towards j
+                towards = moving & ((VC * dx + VS * dy) < 0.0)
+                np.minimum(F, np.where(towards, g, np.inf), out=F)
+            if keep[j]:
+                np.minimum(CC, d2 if same else np.sqrt(d2) - contact[j], out=CC)
+    C = np.sqrt(CC) - float(c_keep[0]) if same else CC
     C = np.where(C > clearance_margin, np.inf, C)
     return G, C, F
 
