@@ -369,33 +369,44 @@ def solve(problem: DeviationProblem) -> DeviationResult:
     certificate, angles within 1e-12. The first call in a process loads the kernel (numba's
     on-disk cache; :func:`warm_up` does it ahead of time).
     """
-    kernel = _kernel()
+    kernel = _KERNEL[0] if _KERNEL else _kernel()
     if kernel is None:
         return solve_reference(problem)
     t0 = time.perf_counter()
-    d = problem.__dict__
-    rec = d.get("_record")
+    rec = problem.__dict__.get("_record")
     if rec is None:
         rec = record(problem)
-    cuts = d.get("_cuts")                     # rewritten with the same values on a re-solve
-    if cuts is None:
-        cuts = d["_cuts"] = np.empty(3 * int(rec[10]))
-    mode, phi, zone, n, tx, ty, obj = kernel(rec, cuts)
+    try:
+        buf = _SCRATCH.pop()             # one scratch per concurrent caller (the GIL is free)
+    except IndexError:
+        buf = np.empty(_SCRATCH_SIZE)
+    mode, phi, zone, n, tx, ty, obj = kernel(rec, buf)
+    _SCRATCH.append(buf)
+    # positional arguments: the dataclass' keyword path costs a fifth of a small solve
     if mode == 3:
-        return DeviationResult("infeasible", None, None, None, None,
-                               Certificate(problem, cuts, n), solve_time=time.perf_counter() - t0,
-                               status="infeasible")
-    return DeviationResult(_MODE_NAMES[mode], phi, np.array([tx, ty]), None if zone < 0 else zone,
-                           obj, Certificate(problem, cuts if mode else None, n),
-                           solve_time=time.perf_counter() - t0)
+        return DeviationResult("infeasible", None, None, None, None, Certificate(problem, None, n),
+                               "exact", "infeasible", time.perf_counter() - t0)
+    target = np.empty(2)
+    target[0] = tx
+    target[1] = ty
+    return DeviationResult(_MODE_NAMES[mode], phi, target, None if zone < 0 else zone, obj,
+                           Certificate(problem, None, n if mode else None), "exact", "optimal",
+                           time.perf_counter() - t0)
 
 
 _MODE_NAMES = ("free", "avoid", "fallback", "infeasible")
 _KERNEL: list = []
+#: Scratch buffers of the compiled kernel, reused between calls (taken and given back around
+#: each call, so concurrent callers never share one); sized for the command line's input
+#: limits (1,000 zones, 5,000 edges); a larger problem's scratch is allocated by the kernel.
+_SCRATCH: list = []
+_SCRATCH_SIZE = 0
 
 
 def _kernel():
-    """The compiled one-problem kernel, or None when numba is missing (loaded on first use)."""
+    """The compiled one-problem kernel (:func:`~comet_opt.solvers.exact_numba.solve_scratch`),
+    or None when numba is missing (loaded on first use)."""
+    global _SCRATCH_SIZE
     if not _KERNEL:
         fn = None
         if importlib.util.find_spec("numba") is not None:
@@ -405,12 +416,24 @@ def _kernel():
                 exact_numba.warm_up()
                 rec = np.zeros(RECORD_HEAD)
                 rec.setflags(write=False)
-                fn = exact_numba.record_solver(rec, np.empty(0))
+                _SCRATCH_SIZE = int(exact_numba.scratch_size(1000, 5000))
+                fn = exact_numba.record_solver(rec, np.empty(1), exact_numba.solve_scratch)
             except Exception as exc:       # a broken numba install: the reference runs
                 warnings.warn(f"compiled exact solver unavailable, using numpy: {exc}",
                               RuntimeWarning, stacklevel=3)
         _KERNEL.append(fn)
     return _KERNEL[0]
+
+
+def _kernel_cuts(problem: DeviationProblem) -> np.ndarray:
+    """The raw cuts the compiled kernel decided ``problem`` with (it is deterministic: a second
+    run gives the first one's cuts)."""
+    from .exact_numba import solve_record
+
+    rec = record(problem)
+    cuts = np.empty(3 * int(rec[10]))
+    n = solve_record(rec, cuts)[3]
+    return cuts[:n]
 
 
 def warm_up() -> float:
@@ -433,14 +456,21 @@ class Certificate:
 
     problem: DeviationProblem = field(repr=False)
     raw_cuts: np.ndarray | None = field(default=None, repr=False)
-    n_cuts: int | None = field(default=None, repr=False)   # raw_cuts[:n_cuts] when given
+    #: ``raw_cuts[:n_cuts]`` are the cuts; without ``raw_cuts``, the compiled kernel's
+    #: ``n_cuts`` cuts of the problem, computed again on first access (:func:`solve`)
+    n_cuts: int | None = field(default=None, repr=False)
 
     @cached_property
     def cuts(self) -> np.ndarray:
         """Sorted cut deviations in (-pi, pi], merged within the problem's angular tolerance
         (:func:`merge_cuts`; computed on first access)."""
-        raw = cut_angles(self.problem) if self.raw_cuts is None else self.raw_cuts
-        if self.n_cuts is not None and self.raw_cuts is not None:
+        raw = self.raw_cuts
+        if raw is None:
+            if self.n_cuts is None:
+                raw = cut_angles(self.problem)
+            else:
+                raw = self.raw_cuts = _kernel_cuts(self.problem)
+        elif self.n_cuts is not None:
             raw = raw[:self.n_cuts]
         if raw.size == 0:
             return raw

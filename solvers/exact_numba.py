@@ -42,9 +42,9 @@ import numpy as np
 
 from comet_opt.core.problem import TOL_REL, TOL_ULP
 
-__all__ = ["cache_dir", "choose_cache_dir", "warm_up", "solve_record", "record_solver",
-           "solve_records", "pack_records", "pack_arrays", "tolerance_of", "max_threads", "FREE",
-           "AVOID", "FALLBACK", "INFEASIBLE"]
+__all__ = ["cache_dir", "choose_cache_dir", "warm_up", "solve_record", "solve_scratch",
+           "scratch_size", "record_solver", "solve_records", "pack_records", "pack_arrays",
+           "tolerance_of", "max_threads", "FREE", "AVOID", "FALLBACK", "INFEASIBLE"]
 
 FREE, AVOID, FALLBACK, INFEASIBLE = 0, 1, 2, 3
 _TWO_PI = 2.0 * math.pi
@@ -109,15 +109,31 @@ _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
 
 @njit(**_JIT)
+def _mod2pi(a):
+    """``a % (2 pi)``, Python's (and numba's) float modulo bit for bit, without a call to
+    ``fmod`` when ``-2 pi < a < 4 pi`` (every angle the kernel wraps): there ``fmod(a, 2 pi)``
+    is ``a`` or ``a - 2 pi``, the latter exact (Sterbenz: ``2 pi <= a < 4 pi``), and a
+    negative remainder gets ``2 pi`` added, as ``float_rem`` does; a zero is ``+0.0``."""
+    if a >= 0.0:
+        if a < _TWO_PI:
+            return a + 0.0                           # -0.0 -> +0.0, as copysign(0, 2 pi)
+        if a < 2.0 * _TWO_PI:
+            return a - _TWO_PI
+    elif a > -_TWO_PI:
+        return a + _TWO_PI
+    return a % _TWO_PI
+
+
+@njit(**_JIT)
 def _wrap(x):
     """(x + pi) mod 2 pi - pi, as the reference (result in [-pi, pi))."""
-    return (x + _PI) % _TWO_PI - _PI
+    return _mod2pi(x + _PI) - _PI
 
 
 @njit(**_JIT)
 def _wrap_pi(x):
     """Wrap to (-pi, pi] (SPEC §1)."""
-    w = (x + _PI) % _TWO_PI - _PI
+    w = _mod2pi(x + _PI) - _PI
     return _PI if w == -_PI else w
 
 
@@ -232,14 +248,6 @@ def _nth(q, order, heap, st, dist):
 
 
 @njit(**_JIT)
-def _direction(t, heading, phis, ux, uy):
-    if math.isnan(ux[t]):
-        a = heading + phis[t]
-        ux[t] = math.cos(a)
-        uy[t] = math.sin(a)
-
-
-@njit(**_JIT)
 def _ties(ok, phis, dist, n_cand, best, atol):
     """SPEC §6 ties among the admissible candidates within ``atol`` of the nearest (as
     exact._pick): the smaller ``|phi|`` (within ``atol``), then ``phi > 0``, then the nearest
@@ -275,23 +283,40 @@ def _avoid(path, edges, table, near, circ, bl, phis, dist, order, heap, st, ok, 
     candidate tested (-1: none); ``phi = 0`` (and its copy without a goal direction) is known
     to be blocked."""
     best = math.inf
-    hints = np.full(2, -1, dtype=np.int64)      # last blocker on either side of the goal
+    hint_lo = -1                    # the last blocker on either side of the goal
+    hint_hi = -1
     phi_g = phis[1]
     q = 0
     while True:
-        t = _nth(q, order, heap, st, dist)
+        # the q-th nearest candidate and its direction (:func:`_nth` written out: a
+        # call passing arrays costs reference counts, atomic operations, per candidate)
+        while st[0] <= q and st[1] > 0:
+            order[st[0]] = heap[0]
+            st[0] += 1
+            st[1] -= 1
+            heap[0] = heap[st[1]]
+            _sift(heap, 0, st[1], dist)
+        if st[0] <= q:
+            break
+        t = order[q]
         q += 1
-        if t < 0 or dist[t] > best + atol:
+        if dist[t] > best + atol:
             break
         if t == 0 or (t == 1 and not has_goal):
             continue
-        _direction(t, heading, phis, ux, uy)
-        side = 1 if _wrap(phis[t] - phi_g) > 0.0 else 0
-        k = _first_blocker(path, edges, table, near, circ, -1, hints[side], bl, ux[t], uy[t],
-                           r, tol)
+        if math.isnan(ux[t]):
+            a = heading + phis[t]
+            ux[t] = math.cos(a)
+            uy[t] = math.sin(a)
+        hi = _wrap(phis[t] - phi_g) > 0.0
+        k = _first_blocker(path, edges, table, near, circ, -1, hint_hi if hi else hint_lo, bl,
+                           ux[t], uy[t], r, tol)
         first[t] = k
         if k >= 0:
-            hints[side] = k
+            if hi:
+                hint_hi = k
+            else:
+                hint_lo = k
             continue
         ok[t] = True
         if best == math.inf:
@@ -330,7 +355,10 @@ def _fallback(path, edges, table, near, circ, bl, phis, dist, order, ok, ux, uy,
             j += 1
         if dist[t] > best + atol:
             break
-        _direction(t, heading, phis, ux, uy)
+        if math.isnan(ux[t]):
+            a = heading + phis[t]
+            ux[t] = math.cos(a)
+            uy[t] = math.sin(a)
         if not _inside(edges, e0, e1, bl, ux[t], uy[t], r, tol):
             continue
         k = _first_blocker(path, edges, table, near, circ, m, hint, bl, ux[t], uy[t], r, tol)
@@ -352,8 +380,8 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
     edge rows (views of the record); the rest is scratch (:func:`_scratch`), at least as long
     as this problem needs.
 
-    Returns ``(mode, phi, zone row or -1, n_cuts, tolerance)``; ``cuts[:n_cuts]`` holds the
-    raw cut deviations afterwards (none in mode free).
+    Returns ``(mode, phi, zone row or -1, n_cuts, tolerance, r, heading)``; ``cuts[:n_cuts]``
+    holds the raw cut deviations afterwards (none in mode free).
     """
     cx, cy, vx, vy, gx, gy, h, cap = head[0], head[1], head[2], head[3], head[4], head[5], \
         head[6], head[7]
@@ -382,10 +410,14 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
             bl[i] = edges[i, 0] * (px - cx) + edges[i, 1] * (py - cy)
         if xlo <= cx + r and xhi >= cx - r and ylo <= cy + r and yhi >= cy - r:
             x = max(x, amax)
-        # bounding circle (centre relative to c): the bounding box's half diagonal
+        # bounding circle (centre relative to c): the bounding box's half diagonal (sqrt, not
+        # the slower hypot: within an ulp, and the radius is grown below; an overflow to inf
+        # rejects nothing, an underflow leaves a zone too thin to block)
         circ[k, 0] = 0.5 * (xlo + xhi) - cx
         circ[k, 1] = 0.5 * (ylo + yhi) - cy
-        circ[k, 2] = 0.5 * math.hypot(xhi - xlo, yhi - ylo)
+        wx = xhi - xlo
+        wy = yhi - ylo
+        circ[k, 2] = 0.5 * math.sqrt(wx * wx + wy * wy)
         # a zone off the disk grown by r (> tol) blocks nothing and holds no target
         near[k] = xlo <= cx + 2.0 * r and xhi >= cx - 2.0 * r and \
             ylo <= cy + 2.0 * r and yhi >= cy - 2.0 * r
@@ -403,7 +435,7 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
     # 2. free
     if _first_blocker(path, edges, table, near, circ, -1, -1, bl, math.cos(heading),
                       math.sin(heading), r, tol) < 0:
-        return FREE, 0.0, -1, 0, tol
+        return FREE, 0.0, -1, 0, tol, r, heading
     # 3. cuts, in the reference's order: + crossings, - crossings, vertex directions
     n_p = 0
     n_m = 0
@@ -418,7 +450,7 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
     for k in range(nk):
         if not near[k]:
             continue
-        dc = math.hypot(circ[k, 0], circ[k, 1])
+        dc = math.sqrt(circ[k, 0] * circ[k, 0] + circ[k, 1] * circ[k, 1])     # M >> an ulp
         if dc - circ[k, 2] > r + M:
             continue
         inner = dc + circ[k, 2] < r - M
@@ -431,7 +463,7 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
             if path:
                 d2 = rx * rx + ry * ry
                 if d2 <= r2 and d2 > tol * tol:
-                    cuts[2 * ne + n_v] = (math.atan2(ry, rx) - off) % _TWO_PI - _PI
+                    cuts[2 * ne + n_v] = _mod2pi(math.atan2(ry, rx) - off) - _PI
                     n_v += 1
                 if inner:
                     continue
@@ -451,10 +483,10 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
                 ac = math.acos(min(max(s, -1.0), 1.0))
                 beta = math.atan2(ny, nx)
                 if okp:
-                    cuts[n_p] = (beta + ac - off) % _TWO_PI - _PI
+                    cuts[n_p] = _mod2pi(beta + ac - off) - _PI
                     n_p += 1
                 if okn:
-                    cuts[ne + n_m] = (beta - ac - off) % _TWO_PI - _PI
+                    cuts[ne + n_m] = _mod2pi(beta - ac - off) - _PI
                     n_m += 1
     for j in range(n_m):
         cuts[n_p + j] = cuts[ne + j]
@@ -499,7 +531,7 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
         best = _avoid(path, edges, table, near, circ, bl, phis, dist, order, heap, st, ok, ux, uy,
                       first, n_cand, heading, r, tol, atol, has_goal)
     if best >= 0:
-        return AVOID, phis[best], -1, n, tol
+        return AVOID, phis[best], -1, n, tol, r, heading
     # 5. fallback: group zones under the cap, ascending cohesion, ties lower index
     nc = 0
     for k in range(nk):
@@ -531,18 +563,26 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
             best = _fallback(path, edges, table, near, circ, bl, phis, dist, order, ok, ux,
                              uy, first, n_cand, heading, r, tol, atol, m, heap, boff)
             if best >= 0:
-                return FALLBACK, phis[best], m, n, tol
-    return INFEASIBLE, math.nan, -1, n, tol
+                return FALLBACK, phis[best], m, n, tol, r, heading
+    return INFEASIBLE, math.nan, -1, n, tol, r, heading
 
 
 @njit(**_JIT)
-def _scratch(K, E):
-    """Scratch for problems of up to ``K`` zones and ``E`` edges (:func:`_solve_core`): views
-    of one float and one integer allocation (fourteen small allocations cost more than a
-    small problem's arithmetic)."""
+def scratch_size(K, E):
+    """float64 entries of the scratch for problems of up to ``K`` zones and ``E`` edges
+    (:func:`_carve`)."""
     nt = 3 * E + 2
-    f = np.empty(3 * E + 4 * nt + E + K + 3 * K)
-    n = np.empty(4 * nt + 2 * K + 2 + 2 * (K + 2), np.int64)
+    return (3 * E + 4 * nt + E + K + 3 * K) + (4 * nt + 2 * K + 2 + 2 * (K + 2))
+
+
+@njit(**_JIT)
+def _carve(buf, K, E):
+    """The scratch of :func:`_solve_core` for up to ``K`` zones and ``E`` edges as views of
+    one float64 buffer (:func:`scratch_size` entries; its integer part is viewed as int64)."""
+    nt = 3 * E + 2
+    nf = 3 * E + 4 * nt + E + K + 3 * K
+    f = buf[:nf]
+    n = buf[nf:nf + 4 * nt + 2 * K + 2 + 2 * (K + 2)].view(np.int64)
     a = 3 * E
     b = a + 4 * nt
     c = b + E
@@ -551,6 +591,14 @@ def _scratch(K, E):
             n[3 * nt:4 * nt], n[4 * nt:4 * nt + K], n[4 * nt + K:4 * nt + 2 * K],
             n[4 * nt + 2 * K:4 * nt + 2 * K + 2], f[c + K:c + 4 * K].reshape((K, 3)),
             n[4 * nt + 2 * K + 2:4 * nt + 3 * K + 4], n[4 * nt + 3 * K + 4:4 * nt + 4 * K + 6])
+
+
+@njit(**_JIT)
+def _scratch(K, E):
+    """Scratch for problems of up to ``K`` zones and ``E`` edges (:func:`_solve_core`): views
+    of one allocation (fourteen small allocations cost more than a small problem's
+    arithmetic)."""
+    return _carve(np.empty(scratch_size(K, E)), K, E)
 
 
 @njit(**_JIT)
@@ -563,15 +611,15 @@ def _views(rec):
 
 
 @njit(**_JIT)
-def _finish(head, table, mode, phi, row):
-    """``(phi, zone index, target x, target y, objective)`` of a core answer."""
+def _finish(head, table, mode, phi, row, r, heading):
+    """``(phi, zone index, target x, target y, objective)`` of a core answer (``r`` and
+    ``heading`` as the core computed them)."""
     if mode == INFEASIBLE:
         return math.nan, -1, math.nan, math.nan, math.nan
     if phi <= -_PI:
         phi = _PI
     zone = int(table[row, 3]) if row >= 0 else -1
-    r = math.hypot(head[2], head[3]) * head[6]
-    a = math.atan2(head[3], head[2]) + phi
+    a = heading + phi
     tx = head[0] + r * math.cos(a)
     ty = head[1] + r * math.sin(a)
     return phi, zone, tx, ty, math.hypot(tx - head[4], ty - head[5])
@@ -582,10 +630,10 @@ def _solve_record(rec, cuts):
     head, table, edges = _views(rec)
     (_, phis, dist, ux, uy, bl, key, order, heap, first, ok, near, cand, st, circ, boff,
      bcur) = _scratch(table.shape[0], edges.shape[0])
-    mode, phi, row, n, tol = _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key,
-                                         order, heap, first, ok, near, cand, st, circ, boff,
-                                         bcur)
-    phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row)
+    mode, phi, row, n, tol, r, heading = _solve_core(head, table, edges, cuts, phis, dist, ux,
+                                                     uy, bl, key, order, heap, first, ok, near,
+                                                     cand, st, circ, boff, bcur)
+    phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row, r, heading)
     return mode, phi, zone, n, tx, ty, obj, tol
 
 
@@ -598,20 +646,41 @@ def solve_record(rec, cuts):
     return mode, phi, zone, n, tx, ty, obj
 
 
-def record_solver(rec: np.ndarray, cuts: np.ndarray):
-    """:func:`solve_record` for arguments typed like ``rec`` and ``cuts``, as the compiled entry
-    point itself when numba exposes it (it skips the per-call type dispatch, about a third of a
-    microsecond; the caller guarantees the types: read-only C-contiguous float64 records and
-    writable float64 cut buffers), else the dispatcher."""
-    solve_record(rec, cuts)
+@njit(**_JIT)
+def solve_scratch(rec, buf):
+    """:func:`solve_record` in the caller's scratch ``buf`` (float64; a fresh one is taken when
+    it has fewer than :func:`scratch_size` entries): the same answer, without allocating. The
+    cuts are not kept (:func:`solve_record` gives them again)."""
+    head, table, edges = _views(rec)
+    K = table.shape[0]
+    E = edges.shape[0]
+    if buf.shape[0] < scratch_size(K, E):
+        buf = np.empty(scratch_size(K, E))
+    (cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok, near, cand, st, circ, boff,
+     bcur) = _carve(buf, K, E)
+    mode, phi, row, n, _, r, heading = _solve_core(head, table, edges, cuts, phis, dist, ux, uy,
+                                                   bl, key, order, heap, first, ok, near, cand,
+                                                   st, circ, boff, bcur)
+    phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row, r, heading)
+    return mode, phi, zone, n, tx, ty, obj
+
+
+def record_solver(rec: np.ndarray, cuts: np.ndarray, kernel=None):
+    """``kernel`` (default :func:`solve_record`; also :func:`solve_scratch`) for arguments typed
+    like ``rec`` and ``cuts``, as the compiled entry point itself when numba exposes it (it
+    skips the per-call type dispatch, about a third of a microsecond; the caller guarantees the
+    types: read-only C-contiguous float64 records and writable float64 buffers), else the
+    dispatcher."""
+    kernel = solve_record if kernel is None else kernel
+    kernel(rec, cuts)
     try:
         sig = (numba.typeof(rec), numba.typeof(cuts))
-        for key, res in solve_record.overloads.items():
+        for key, res in kernel.overloads.items():
             if tuple(key) == sig:
                 return res.entry_point
     except (AttributeError, TypeError):              # another numba: keep the dispatcher
         pass
-    return solve_record
+    return kernel
 
 
 def tolerance_of(rec: np.ndarray) -> float:
@@ -632,10 +701,10 @@ def _solve_range(buf, offsets, b0, b1, mode, phi, zone, objective):
      st, circ, boff, bcur) = _scratch(K, E)
     for b in range(b0, b1):
         head, table, edges = _views(buf[offsets[b]:offsets[b + 1]])
-        md, ph, row, _, _ = _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key,
-                                        order, heap, first, ok, near, cand, st, circ,
-                                        boff, bcur)
-        ph, zn, _, _, obj = _finish(head, table, md, ph, row)
+        md, ph, row, _, _, r, heading = _solve_core(head, table, edges, cuts, phis, dist, ux,
+                                                    uy, bl, key, order, heap, first, ok, near,
+                                                    cand, st, circ, boff, bcur)
+        ph, zn, _, _, obj = _finish(head, table, md, ph, row, r, heading)
         mode[b] = md
         phi[b] = ph
         zone[b] = zn
@@ -755,6 +824,7 @@ def warm_up(batched: bool = False) -> float:
     rec = np.concatenate([head, [0.0, 4.0, 1.0, 0.0], edges.ravel()])
     rec.setflags(write=False)                    # records are read-only (exact.record)
     solve_record(rec, np.empty(12))
+    solve_scratch(rec, np.empty(scratch_size(1, 4)))
     if not batched:
         return time.perf_counter() - t0
     path = rec.copy()

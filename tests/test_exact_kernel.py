@@ -3,6 +3,8 @@ cache works where site-packages is read-only, comet-opt --help does not load it.
 
 from __future__ import annotations
 
+import math
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -118,3 +120,79 @@ def test_pruned_kernel_matches_the_reference_where_the_pruning_decides(constrain
         if not _same(a, b):
             bad.append((trial, a.mode, b.mode, a.phi, b.phi))
     assert not bad, bad[:5]
+
+
+def _bits(x: float) -> bytes:
+    return struct.pack("<d", x)
+
+
+def test_mod2pi_is_the_float_modulo_bit_for_bit():
+    """The kernel's ``_mod2pi`` skips ``fmod`` where the remainder is exact (issue 15): it must
+    be Python's and numba's ``a % (2 pi)`` to the last bit (sign of zero, ends of each branch,
+    non-finite values, far outside the fast range)."""
+    from numba import njit
+
+    from comet_opt.solvers.exact_numba import _TWO_PI, _mod2pi
+
+    @njit
+    def modulo(a):
+        return a % _TWO_PI
+
+    rng = np.random.default_rng(3)
+    ends = [0.0, -0.0, _TWO_PI, -_TWO_PI, 2 * _TWO_PI, -2 * _TWO_PI, math.pi, -math.pi,
+            5e-324, -5e-324, 1e-300, -1e-300, 1e300, -1e300, math.inf, -math.inf, math.nan]
+    vals = ends + [math.nextafter(e, d) for e in ends[:8] for d in (-math.inf, math.inf)]
+    vals += list(rng.uniform(-3 * _TWO_PI, 3 * _TWO_PI, 20000))
+    vals += list(rng.uniform(-1e-12, 1e-12, 1000)) + list(rng.normal(0, 1e6, 1000))
+    for a in vals:
+        want = modulo(a)
+        got = _mod2pi(a)
+        assert _bits(got) == _bits(want) or (math.isnan(got) and math.isnan(want)), a
+        if math.isfinite(a):
+            assert _bits(got) == _bits(a % _TWO_PI), a
+
+
+def test_scratch_kernel_is_the_allocating_kernel():
+    """``solve_scratch`` (the scalar path's kernel, caller's scratch) gives ``solve_record``'s
+    answer bit for bit, with a buffer large enough and with one too small (then it allocates
+    its own); the scratch left over from another problem changes nothing."""
+    from comet_opt.solvers.exact_numba import scratch_size, solve_record, solve_scratch
+
+    rng = np.random.default_rng(12)
+    big = np.full(scratch_size(40, 400), np.nan)
+    for _ in range(300):
+        p = random_problem(rng)
+        rec = exact.record(p)
+        a = solve_record(rec, np.empty(3 * int(rec[10])))
+        for buf in (big, np.empty(1)):
+            b = solve_scratch(rec, buf)
+            assert _bits(a[1]) == _bits(b[1]) and a[0] == b[0] and a[2] == b[2], (a, b)
+            assert [_bits(x) for x in a[3:]] == [_bits(x) for x in b[3:]]
+
+
+def test_lazy_certificate_has_the_kernels_cuts():
+    """:func:`exact.solve` keeps no cut buffer: the certificate runs the kernel again on first
+    access, which gives the cuts the answer was decided with (and the reference's, within
+    1e-12)."""
+    from comet_opt.solvers.exact_numba import solve_record
+
+    rng = np.random.default_rng(13)
+    for _ in range(200):
+        p = random_problem(rng)
+        res = exact.solve(p)
+        cert = res.certificate
+        assert cert.raw_cuts is None
+        rec = exact.record(p)
+        cuts = np.empty(3 * int(rec[10]))
+        n = solve_record(rec, cuts)[3]
+        if res.mode == "free":
+            assert cert.n_cuts is None                     # the reference's cuts, computed
+        else:
+            assert cert.n_cuts == n
+            assert np.array_equal(cert.cuts, exact.merge_cuts(cuts[:n], p.angle_tolerance))
+        ref = exact.solve_reference(p).certificate.cuts
+        assert cert.cuts.shape == ref.shape and np.allclose(cert.cuts, ref, rtol=0, atol=1e-12)
+        assert cert.free_intervals() == exact.solve_reference(p).certificate.free_intervals() \
+            or np.allclose(np.ravel(cert.free_intervals()),
+                           np.ravel(exact.solve_reference(p).certificate.free_intervals()),
+                           rtol=0, atol=1e-12)
