@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -372,34 +373,35 @@ def solve(problem: DeviationProblem) -> DeviationResult:
     kernel = _KERNEL[0] if _KERNEL else _kernel()
     if kernel is None:
         return solve_reference(problem)
-    t0 = time.perf_counter()
+    t0 = _clock()
     rec = problem.__dict__.get("_record")
     if rec is None:
         rec = record(problem)
     try:
-        buf = _SCRATCH.pop()             # one scratch per concurrent caller (the GIL is free)
-    except IndexError:
-        buf = np.empty(_SCRATCH_SIZE)
+        buf = _LOCAL.scratch             # one per thread: the kernel runs without the GIL
+    except AttributeError:
+        buf = _LOCAL.scratch = np.empty(_SCRATCH_SIZE)
     mode, phi, zone, n, tx, ty, obj = kernel(rec, buf)
-    _SCRATCH.append(buf)
     # positional arguments: the dataclass' keyword path costs a fifth of a small solve
     if mode == 3:
         return DeviationResult("infeasible", None, None, None, None, Certificate(problem, None, n),
-                               "exact", "infeasible", time.perf_counter() - t0)
-    target = np.empty(2)
+                               "exact", "infeasible", _clock() - t0)
+    target = _empty(2)
     target[0] = tx
     target[1] = ty
     return DeviationResult(_MODE_NAMES[mode], phi, target, None if zone < 0 else zone, obj,
                            Certificate(problem, None, n if mode else None), "exact", "optimal",
-                           time.perf_counter() - t0)
+                           _clock() - t0)
 
 
 _MODE_NAMES = ("free", "avoid", "fallback", "infeasible")
 _KERNEL: list = []
-#: Scratch buffers of the compiled kernel, reused between calls (taken and given back around
-#: each call, so concurrent callers never share one); sized for the command line's input
-#: limits (1,000 zones, 5,000 edges); a larger problem's scratch is allocated by the kernel.
-_SCRATCH: list = []
+_clock = time.perf_counter
+_empty = np.empty
+#: The compiled kernel's scratch, one buffer per thread reused between calls; sized for the
+#: command line's input limits (1,000 zones, 5,000 edges; pages are touched only as far as a
+#: problem needs); a larger problem's scratch is allocated by the kernel itself.
+_LOCAL = threading.local()
 _SCRATCH_SIZE = 0
 
 

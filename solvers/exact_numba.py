@@ -98,7 +98,10 @@ def cache_dir() -> str | None:
 _CACHE_DIR = cache_dir()
 
 import numba  # noqa: E402  (after the cache directory is settled)
-from numba import njit, prange  # noqa: E402
+from numba import njit, prange, types  # noqa: E402
+from numba.core import cgutils  # noqa: E402
+from numba.extending import intrinsic  # noqa: E402
+from numba.np.arrayobj import make_array, populate_array  # noqa: E402
 
 if not os.environ.get("NUMBA_THREADING_LAYER"):
     # GNU OpenMP aborts a forked child that runs a parallel kernel after its parent did (the
@@ -374,10 +377,10 @@ def _fallback(path, edges, table, near, circ, bl, phis, dist, order, ok, ux, uy,
 
 
 @njit(**_JIT)
-def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok,
-                near, cand, st, circ, boff, bcur):
+def _decide(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok,
+            near, cand, st, circ, boff, bcur):
     """One problem: ``head`` the record's first fields, ``table`` its zone rows, ``edges`` its
-    edge rows (views of the record); the rest is scratch (:func:`_scratch`), at least as long
+    edge rows (views of the record); the rest is scratch (:func:`_carve`), at least as long
     as this problem needs.
 
     Returns ``(mode, phi, zone row or -1, n_cuts, tolerance, r, heading)``; ``cuts[:n_cuts]``
@@ -398,7 +401,6 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
         xhi = -math.inf
         ylo = math.inf
         yhi = -math.inf
-        amax = 0.0
         for i in range(e0, e0 + int(table[k, 1])):
             px = edges[i, 2]
             py = edges[i, 3]
@@ -406,10 +408,11 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
             xhi = max(xhi, px)
             ylo = min(ylo, py)
             yhi = max(yhi, py)
-            amax = max(amax, abs(px), abs(py))
             bl[i] = edges[i, 0] * (px - cx) + edges[i, 1] * (py - cy)
         if xlo <= cx + r and xhi >= cx - r and ylo <= cy + r and yhi >= cy - r:
-            x = max(x, amax)
+            # the largest vertex coordinate, from the box (not a third chain of maxima
+            # through the loop, which bounded its speed)
+            x = max(x, abs(xlo), abs(xhi), abs(ylo), abs(yhi))
         # bounding circle (centre relative to c): the bounding box's half diagonal (sqrt, not
         # the slower hypot: within an ulp, and the radius is grown below; an overflow to inf
         # rejects nothing, an underflow leaves a zone too thin to block)
@@ -474,9 +477,15 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
             ny = edges[i, 1]
             w = r * math.sqrt(max(1.0 - s * s, 0.0))
             tc = ny * rx - nx * ry
-            L = math.hypot(edges[i, 4] - edges[i, 2], edges[i, 5] - edges[i, 3])
             tp = tc + w
             tn = tc - w
+            if tp < -tol:                               # tn <= tp: neither is on the edge
+                continue
+            ex = edges[i, 4] - edges[i, 2]
+            ey = edges[i, 5] - edges[i, 3]
+            if tn > 1.0000001 * (abs(ex) + abs(ey)) + tol:     # > L + tol (L <= |ex| + |ey|)
+                continue
+            L = math.hypot(ex, ey)
             okp = tp >= -tol and tp <= L + tol
             okn = tn >= -tol and tn <= L + tol
             if okp or okn:
@@ -557,14 +566,78 @@ def _solve_core(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, he
             slot = f + 1 if f >= 0 else 0
             heap[bcur[slot]] = q
             bcur[slot] += 1
-        srt = np.argsort(key[:nc], kind="mergesort")
+        _sort_candidates(cand, key, nc)
         for j in range(nc):
-            m = cand[srt[j]]
+            m = cand[j]
             best = _fallback(path, edges, table, near, circ, bl, phis, dist, order, ok, ux,
                              uy, first, n_cand, heading, r, tol, atol, m, heap, boff)
             if best >= 0:
                 return FALLBACK, phis[best], m, n, tol, r, heading
     return INFEASIBLE, math.nan, -1, n, tol, r, heading
+
+
+# -- views without reference counts -----------------------------------------------------------
+# A view numba makes of an array shares its owner's reference count, and creating, passing and
+# dropping views costs atomic increments and decrements (a fifth of a small problem's time went
+# to them and to reshaping). The views below carry no owner: whoever calls ``_solve_core``
+# holds the record and the scratch buffer (its arguments) while it runs, which is all these
+# views need.
+def _raw_view(ndim, as_int):
+    """An intrinsic ``view(arr, start, shape)``: the C-contiguous ``shape`` block of ``arr``'s
+    elements from flat index ``start`` (float64, or the same bytes as int64 with ``as_int``),
+    with no owner (``meminfo`` null)."""
+    @intrinsic
+    def view(typingctx, arr, start, shape):
+        dtype = types.int64 if as_int else arr.dtype
+        retty = types.Array(dtype, ndim, "C")
+
+        def codegen(context, builder, sig, args):
+            src = make_array(sig.args[0])(context, builder, args[0])
+            dst = make_array(retty)(context, builder)
+            data = builder.bitcast(builder.gep(src.data, [args[1]]), dst.data.type)
+            item = context.get_abi_sizeof(context.get_data_type(dtype))
+            dims = cgutils.unpack_tuple(builder, args[2], ndim) if ndim > 1 else [args[2]]
+            strides = []
+            step = context.get_constant(types.intp, item)
+            for d in reversed(dims):
+                strides.insert(0, step)
+                step = builder.mul(step, d)
+            populate_array(dst, data=data, shape=cgutils.pack_array(builder, dims),
+                           strides=cgutils.pack_array(builder, strides),
+                           itemsize=context.get_constant(types.intp, item), meminfo=None)
+            return dst._getvalue()
+
+        return retty(arr, start, shape), codegen
+    return view
+
+
+_f1 = _raw_view(1, False)
+_i1 = _raw_view(1, True)
+_f2 = _raw_view(2, False)
+
+
+@njit(**_JIT)
+def _sort_candidates(cand, key, nc):
+    """``cand[:nc]`` (zone rows in ascending order) sorted by ``key[:nc]`` in place, stably
+    (ties: lower row first, as a stable argsort): insertion sort for the usual handful, no
+    allocation; a mergesort argsort beyond 32."""
+    if nc > 32:
+        srt = np.argsort(key[:nc], kind="mergesort")
+        c = cand[:nc][srt]
+        k = key[:nc][srt]
+        cand[:nc] = c
+        key[:nc] = k
+        return
+    for j in range(1, nc):
+        cj = cand[j]
+        kj = key[j]
+        i = j
+        while i > 0 and key[i - 1] > kj:
+            cand[i] = cand[i - 1]
+            key[i] = key[i - 1]
+            i -= 1
+        cand[i] = cj
+        key[i] = kj
 
 
 @njit(**_JIT)
@@ -577,37 +650,29 @@ def scratch_size(K, E):
 
 @njit(**_JIT)
 def _carve(buf, K, E):
-    """The scratch of :func:`_solve_core` for up to ``K`` zones and ``E`` edges as views of
-    one float64 buffer (:func:`scratch_size` entries; its integer part is viewed as int64)."""
+    """The scratch of :func:`_decide` for ``K`` zones and ``E`` edges as owner-less views of
+    one float64 buffer (:func:`scratch_size` entries at least; the integer part is the same
+    bytes viewed as int64). The caller keeps ``buf`` alive while they are used."""
     nt = 3 * E + 2
-    nf = 3 * E + 4 * nt + E + K + 3 * K
-    f = buf[:nf]
-    n = buf[nf:nf + 4 * nt + 2 * K + 2 + 2 * (K + 2)].view(np.int64)
     a = 3 * E
     b = a + 4 * nt
     c = b + E
-    return (f[:a], f[a:a + nt], f[a + nt:a + 2 * nt], f[a + 2 * nt:a + 3 * nt],
-            f[a + 3 * nt:b], f[b:c], f[c:c + K], n[:nt], n[nt:2 * nt], n[2 * nt:3 * nt],
-            n[3 * nt:4 * nt], n[4 * nt:4 * nt + K], n[4 * nt + K:4 * nt + 2 * K],
-            n[4 * nt + 2 * K:4 * nt + 2 * K + 2], f[c + K:c + 4 * K].reshape((K, 3)),
-            n[4 * nt + 2 * K + 2:4 * nt + 3 * K + 4], n[4 * nt + 3 * K + 4:4 * nt + 4 * K + 6])
+    n = c + 4 * K                                      # the int64 part
+    return (_f1(buf, 0, a), _f1(buf, a, nt), _f1(buf, a + nt, nt), _f1(buf, a + 2 * nt, nt),
+            _f1(buf, a + 3 * nt, nt), _f1(buf, b, E), _f1(buf, c, K), _i1(buf, n, nt),
+            _i1(buf, n + nt, nt), _i1(buf, n + 2 * nt, nt), _i1(buf, n + 3 * nt, nt),
+            _i1(buf, n + 4 * nt, K), _i1(buf, n + 4 * nt + K, K),
+            _i1(buf, n + 4 * nt + 2 * K, 2), _f2(buf, c + K, (K, 3)),
+            _i1(buf, n + 4 * nt + 2 * K + 2, K + 2), _i1(buf, n + 4 * nt + 3 * K + 4, K + 2))
 
 
 @njit(**_JIT)
-def _scratch(K, E):
-    """Scratch for problems of up to ``K`` zones and ``E`` edges (:func:`_solve_core`): views
-    of one allocation (fourteen small allocations cost more than a small problem's
-    arithmetic)."""
-    return _carve(np.empty(scratch_size(K, E)), K, E)
-
-
-@njit(**_JIT)
-def _views(rec):
-    """``(head, table, edges)`` views of a record (exact.RECORD_HEAD)."""
-    K = int(rec[9])
-    E = int(rec[10])
-    t0 = 11 + 4 * K
-    return rec[:11], rec[11:t0].reshape((K, 4)), rec[t0:t0 + 6 * E].reshape((E, 6))
+def _views(rec, o):
+    """``(head, table, edges)``: owner-less views of the record at ``rec[o:]``
+    (exact.RECORD_HEAD)."""
+    K = int(rec[o + 9])
+    E = int(rec[o + 10])
+    return _f1(rec, o, 11), _f2(rec, o + 11, (K, 4)), _f2(rec, o + 11 + 4 * K, (E, 6))
 
 
 @njit(**_JIT)
@@ -626,15 +691,25 @@ def _finish(head, table, mode, phi, row, r, heading):
 
 
 @njit(**_JIT)
-def _solve_record(rec, cuts):
-    head, table, edges = _views(rec)
+def _solve_core(rec, o, cuts, buf):
+    """The record at ``rec[o:]`` decided in scratch ``buf`` (:func:`scratch_size` entries),
+    the raw cuts written to ``cuts`` (``3 E`` entries; it may be ``buf``'s first ``3 E``):
+    ``(mode code, phi, zone index or -1, n_cuts, target x, target y, objective, tolerance)``.
+    ``rec``, ``cuts`` and ``buf`` are arguments, held by the caller while the views of them
+    are used."""
+    head, table, edges = _views(rec, o)
     (_, phis, dist, ux, uy, bl, key, order, heap, first, ok, near, cand, st, circ, boff,
-     bcur) = _scratch(table.shape[0], edges.shape[0])
-    mode, phi, row, n, tol, r, heading = _solve_core(head, table, edges, cuts, phis, dist, ux,
-                                                     uy, bl, key, order, heap, first, ok, near,
-                                                     cand, st, circ, boff, bcur)
+     bcur) = _carve(buf, table.shape[0], edges.shape[0])
+    mode, phi, row, n, tol, r, heading = _decide(head, table, edges, cuts, phis, dist, ux, uy,
+                                                 bl, key, order, heap, first, ok, near, cand,
+                                                 st, circ, boff, bcur)
     phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row, r, heading)
     return mode, phi, zone, n, tx, ty, obj, tol
+
+
+@njit(**_JIT)
+def _solve_record(rec, cuts):
+    return _solve_core(rec, 0, cuts, np.empty(scratch_size(int(rec[9]), int(rec[10]))))
 
 
 @njit(**_JIT)
@@ -651,17 +726,10 @@ def solve_scratch(rec, buf):
     """:func:`solve_record` in the caller's scratch ``buf`` (float64; a fresh one is taken when
     it has fewer than :func:`scratch_size` entries): the same answer, without allocating. The
     cuts are not kept (:func:`solve_record` gives them again)."""
-    head, table, edges = _views(rec)
-    K = table.shape[0]
-    E = edges.shape[0]
-    if buf.shape[0] < scratch_size(K, E):
-        buf = np.empty(scratch_size(K, E))
-    (cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok, near, cand, st, circ, boff,
-     bcur) = _carve(buf, K, E)
-    mode, phi, row, n, _, r, heading = _solve_core(head, table, edges, cuts, phis, dist, ux, uy,
-                                                   bl, key, order, heap, first, ok, near, cand,
-                                                   st, circ, boff, bcur)
-    phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row, r, heading)
+    need = scratch_size(int(rec[9]), int(rec[10]))
+    if buf.shape[0] < need:
+        buf = np.empty(need)
+    mode, phi, zone, n, tx, ty, obj, _ = _solve_core(rec, 0, buf, buf)
     return mode, phi, zone, n, tx, ty, obj
 
 
@@ -691,20 +759,15 @@ def tolerance_of(rec: np.ndarray) -> float:
 
 @njit(**_JIT)
 def _solve_range(buf, offsets, b0, b1, mode, phi, zone, objective):
-    """Records ``b0 <= b < b1`` on the calling thread, with one set of scratch arrays."""
+    """Records ``b0 <= b < b1`` on the calling thread, in one scratch buffer."""
     K = 0
     E = 0
     for b in range(b0, b1):
         K = max(K, int(buf[offsets[b] + 9]))
         E = max(E, int(buf[offsets[b] + 10]))
-    (cuts, phis, dist, ux, uy, bl, key, order, heap, first, ok, near, cand,
-     st, circ, boff, bcur) = _scratch(K, E)
+    scratch = np.empty(scratch_size(K, E))
     for b in range(b0, b1):
-        head, table, edges = _views(buf[offsets[b]:offsets[b + 1]])
-        md, ph, row, _, _, r, heading = _solve_core(head, table, edges, cuts, phis, dist, ux,
-                                                    uy, bl, key, order, heap, first, ok, near,
-                                                    cand, st, circ, boff, bcur)
-        ph, zn, _, _, obj = _finish(head, table, md, ph, row, r, heading)
+        md, ph, zn, _, _, _, obj, _ = _solve_core(buf, offsets[b], scratch, scratch)
         mode[b] = md
         phi[b] = ph
         zone[b] = zn
