@@ -125,6 +125,24 @@ def test_options_are_typed_and_unknown_keys_name_the_closest_valid_one():
         make_planner("dwa", PlannerContext(TB2, 0.2, options={"grouping": "perceived"}))
 
 
+def test_infeasible_mode_slows_to_the_options_fraction_of_the_top_speed():
+    # SPEC §6: with no deviation the robot slows down; the layer caps the speed at
+    # infeasible_speed (half under DWA, 0.75 under the time-to-collision sampler)
+    none = types.SimpleNamespace(mode="infeasible", phi=None)
+    fake = types.SimpleNamespace(comet=none, frozone=none, relaxed_ids=frozenset())
+    for name, options, frac in (("dwa-comet", {}, 0.5), ("ttc-comet", {}, 0.75),
+                                ("ttc-frozone", {}, 0.75),
+                                ("ttc-comet", {"infeasible_speed": 1.0}, None)):
+        planner = make_planner(name, PlannerContext(TB2, 0.2, options=options))
+        planner.layer.scene = lambda obs: fake
+        steer, _ = planner.layer.steer(_obs([]))
+        assert steer.mode == "infeasible" and steer.direction is None, name
+        assert steer.speed_cap == (None if frac is None else pytest.approx(frac * TB2.max_v))
+    for bad in (0.0, 1.5, "fast", True):
+        with pytest.raises(InputError, match="infeasible_speed"):
+            CometDWAOptions.from_mapping({"infeasible_speed": bad})
+
+
 def test_one_set_of_defaults_for_simulator_cli_and_ros():
     from comet_opt.planners.steering import DeviationOptions
 

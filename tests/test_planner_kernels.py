@@ -68,6 +68,11 @@ def test_tracked_rollouts_are_the_numpy_ones_bit_for_bit(numpy_kernels):
         ref = ttc.track_targets_numpy(*args)
         assert _equal(got, ref)
         assert _equal(numpy_kernels(ttc.track_targets, *args), ref)
+        K = args[7].size                       # rollouts that brake from a step on
+        stop = rng.integers(0, K + 2, args[5].size)
+        ref = ttc.track_targets_numpy(*args, stop)
+        assert _equal(ttc.track_targets(*args, stop), ref)
+        assert _equal(numpy_kernels(ttc.track_targets, *args, stop), ref)
 
 
 def test_person_gaps_are_the_numpy_ones_bit_for_bit(numpy_kernels):

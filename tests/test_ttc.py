@@ -94,7 +94,9 @@ def _planner(name: str, robot=TB2, params=None, **options):
 @pytest.mark.parametrize("field, value", [("n_headings", 2), ("speed_fractions", (0.5, 1.5)),
                                           ("speed_fractions", ()), ("reaction_time", -1.0),
                                           ("sim_dt", 0.0), ("ttc_weight", math.nan),
-                                          ("horizon", -2.0), ("clearance_margin", 0.0)])
+                                          ("horizon", -2.0), ("clearance_margin", 0.0),
+                                          ("stop_times", (0.0,)), ("stop_times", "1,x"),
+                                          ("stop_fractions", (1.5,))])
 def test_bad_settings_name_the_field(field, value):
     with pytest.raises(ParamsError, match=f"ttc.{field}"):
         TTCSettings(**{field: value})
@@ -296,6 +298,37 @@ def test_head_on_walker_avoided_without_contact_by_every_comet_planner(speed, dy
         person, _ = _gaps(tr)
         assert person > 0.0, name
         assert tr.reached and tr.t[-1] < 25.0
+
+
+def test_braking_copies_let_the_walkers_pass_where_the_plain_fan_is_hit():
+    # a 4 m corridor, six walkers in both directions (found by a search of random scenes):
+    # every target driven for the whole horizon meets someone, and the plain fan is hit;
+    # stepping aside and stopping (the fan's braking copies, ``stop_times``) is not
+    walls = np.array([[[-20.0, -2.0], [30.0, -2.0]], [[-20.0, 2.0], [30.0, 2.0]]])
+    P = [[3.87, -1.43], [3.57, -0.13], [-2.02, 1.4], [-3.62, 0.13], [9.65, 1.58],
+         [-3.57, 0.69]]
+    V = [[-1.17, 0.0], [-1.17, 0.0], [1.26, 0.0], [1.28, 0.0], [-0.83, 0.0], [1.1, 0.0]]
+    sc = _scene(P, V, walls, goal=(8.0, 0.0), time_limit=30.0)
+    plain, _ = _gaps(run_trial(sc, _planner("ttc", ttc=TTCSettings(stop_times=())), LIMITS))
+    assert plain < 0.0
+    tr = run_trial(sc, _planner("ttc"), LIMITS)
+    person, wall = _gaps(tr)
+    assert person > 0.0 and wall >= 0.0 and tr.reached
+
+
+def test_a_braking_target_is_kept_braking_at_the_same_time():
+    # the fan only stops, so the previous step's target (full speed ahead) is taken: chosen
+    # braking 1 s after the previous step, it brakes 0.8 s from now; one that did not brake
+    # still does not
+    s = TTCSettings(stop_times=(), n_headings=4, speed_fractions=(0.0,), reverse=False)
+    args = (0.0, 0.0, 0.0, 0.7, 0.0, TB2, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0),
+            NO_WALLS, np.array([8.0, 0.0]), 0.2, s)
+    _, _, info = ttc_control(*args, previous=(0.0, 0.7, 1.0))
+    assert info["target"] == (0.0, 0.7) and info["brake"] == pytest.approx(0.8)
+    _, _, info = ttc_control(*args, previous=(0.0, 0.7, None))
+    assert info["target"] == (0.0, 0.7) and info["brake"] is None
+    _, _, info = ttc_control(*args[:-1], TTCSettings(n_headings=4, reverse=False))
+    assert info["brake"] is None                   # open road: nothing brakes
 
 
 def test_walls_are_never_touched_in_a_narrow_passage():

@@ -56,9 +56,10 @@ def _max(a, b):
 
 @njit(**_JIT)
 def track(x, y, heading, v, omega, hp, inv, u, steps, max_v, max_reverse, max_omega,
-          max_accel, max_alpha, inv_tau):
+          max_accel, max_alpha, inv_tau, stop):
     """``track_targets`` from one start state; ``hp`` the distinct target headings, ``inv``
-    each rollout's index into them, ``u`` the cruise speeds. Returns ``X, Y, TH, V, W``."""
+    each rollout's index into them, ``u`` the cruise speeds, ``stop`` the step from which each
+    rollout's cruise speed is 0. Returns ``X, Y, TH, V, W``."""
     H = hp.shape[0]
     K = steps.shape[0]
     S = u.shape[0]
@@ -106,7 +107,8 @@ def track(x, y, heading, v, omega, hp, inv, u, steps, max_v, max_reverse, max_om
         V[s, 0] = vv
         for k in range(K):
             h = steps[k]
-            v_des = _min(_max(u[s] * COS[i, k], -max_reverse), max_v)
+            us = u[s] if k < stop[s] else 0.0
+            v_des = _min(_max(us * COS[i, k], -max_reverse), max_v)
             vv = _min(_max(v_des, vv - max_accel * h), vv + max_accel * h)
             V[s, k + 1] = vv
         X[s, 0] = x
@@ -300,7 +302,7 @@ def warm_up() -> None:
     """Load (or compile once) every kernel on tiny inputs."""
     z = np.zeros((1, 2))
     track(0.0, 0.0, 0.0, 0.0, 0.0, np.zeros(1), np.zeros(1, np.int64), np.zeros(1),
-          np.full(1, 0.2), 0.7, 0.0, 1.0, 0.3, 1.0, 1.0)
+          np.full(1, 0.2), 0.7, 0.0, 1.0, 0.3, 1.0, 1.0, np.ones(1, np.int64))
     person_gaps(z, z, z, z, np.ones(1), np.ones(1), np.ones(1, np.bool_),
                 np.zeros(1, np.int64), True, z, z, np.zeros((1, 2), np.bool_), True)
     wall_gaps(z, z, np.zeros((1, 2, 2)), 0.1)

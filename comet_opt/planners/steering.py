@@ -17,7 +17,8 @@ the deviation limit, and hands the base planner (DWA, the TTC sampler, ...) a :c
   stays committed to that group (margin dropped) for ``t_h`` after the last fallback step, so
   that the robot does not stop half-way through when the circle leaves the group's zone;
 * ``infeasible``: no deviation exists, so the robot slows down (SPEC §6: "stop or slow down"):
-  the goal with the speed capped at half the top speed.
+  the goal with the speed capped at ``infeasible_speed`` of the top speed (half under DWA,
+  0.75 under the time-to-collision sampler).
 
 The base planner still checks every candidate against every person and wall, so a deviation
 never overrides collision avoidance. ``max_deviation`` **[choice]** limits ``|phi|`` (default
@@ -67,11 +68,15 @@ class DeviationOptions(PlannerOptions):
         Largest ``|phi|`` (rad), default 60 deg; None: unrestricted (SPEC §6).
     solver : str
         Deviation solver (:func:`comet_opt.solvers.available_solvers`).
+    infeasible_speed : float
+        In ``infeasible`` mode (SPEC §6: stop or slow down) the speed is capped at this
+        fraction of the top speed (in (0, 1]; 1: no cap).
     """
 
     grouping: str = "auto"
     max_deviation: float | None = math.pi / 3
     solver: str = "exact"
+    infeasible_speed: float = 0.5
 
     def __post_init__(self) -> None:
         if self.grouping not in GROUPINGS:
@@ -81,6 +86,9 @@ class DeviationOptions(PlannerOptions):
             object.__setattr__(self, "max_deviation", None)
         elif m is not None and not (math.isfinite(m) and 0 < m <= math.pi):
             raise InputError(f"max_deviation: must be in (0, pi] rad or None, got {m!r}")
+        f = self.infeasible_speed
+        if isinstance(f, bool) or not (isinstance(f, (int, float)) and 0 < f <= 1):
+            raise InputError(f"infeasible_speed: must be a number in (0, 1], got {f!r}")
         if not isinstance(self.solver, str) or not self.solver:
             raise InputError(f"solver: must be a solver name, got {self.solver!r}")
 
@@ -152,7 +160,9 @@ class DeviationLayer:
         elif t <= self._commit_until:
             relaxed = self._committed
         if mode == "infeasible" or phi is None:
-            return Steer("infeasible", phi, None, relaxed, 0.5 * self.robot.max_v), scene
+            cap = self.options.infeasible_speed
+            return Steer("infeasible", phi, None, relaxed,
+                         None if cap >= 1.0 else cap * self.robot.max_v), scene
         direction = None if mode in ("free", "fallback") else obs.robot.heading + phi
         return Steer(mode, phi, direction, relaxed), scene
 

@@ -3,7 +3,9 @@
 Each control step the planner tries a fan of **targets** ``(psi, u)``: a world heading ``psi``
 (rad) and a cruise speed ``u`` (m/s), ``n_headings`` headings round the circle times the
 ``speed_fractions`` of the top speed (504 targets by default, with the current heading, three
-backing targets and the previous step's target 515). Every target is *tracked* over
+backing targets and the previous step's target 515), and the fan again at a third, two thirds
+and all of the top speed braking to a stop after ``stop_times`` (1 s): step aside, then let
+the walkers pass (219 more, 734 in all). Every target is *tracked* over
 the horizon the way the robot would drive it (:func:`track_targets`): a heading controller
 turns towards ``psi`` within the profile's angular speed and acceleration while the speed ramps
 towards ``u cos(heading error)`` within its linear acceleration, integrated with constant
@@ -161,6 +163,13 @@ class TTCSettings:
     navigation : bool
         :class:`TTCPlanner` measures progress with the navigation function round the people
         standing (True) or with the straight-line distance (False: the ablation).
+    stop_times : tuple of float
+        The fan's targets are tried again braking to a stop from these times on (s, > 0;
+        empty: off, the ablation): where every target driven for the whole horizon meets
+        someone, stepping aside and stopping often lets the walkers pass (tuning seeds
+        1000-1199 at 50 people: ``ttc`` collisions 0.120 -> 0.070, ``docs/evaluation.md``).
+    stop_fractions : tuple of float or None
+        Which of ``speed_fractions`` get braking copies (None: every one above 0).
     """
 
     n_headings: int = 72
@@ -187,6 +196,8 @@ class TTCSettings:
     cap_evasion: bool = True
     goal_tolerance: float = 0.3
     navigation: bool = True
+    stop_times: tuple[float, ...] = (1.0,)
+    stop_fractions: tuple[float, ...] | None = (1 / 3, 2 / 3, 1.0)
 
     def __post_init__(self) -> None:
         if isinstance(self.n_headings, bool) or int(self.n_headings) != self.n_headings \
@@ -204,6 +215,10 @@ class TTCSettings:
             raise ParamsError("ttc.speed_fractions: must be a non-empty tuple of numbers in "
                               "[0, 1]")
         object.__setattr__(self, "speed_fractions", fr)
+        object.__setattr__(self, "stop_times", _times("stop_times", self.stop_times, 0.0))
+        if self.stop_fractions is not None:
+            object.__setattr__(self, "stop_fractions",
+                               _times("stop_fractions", self.stop_fractions, 0.0, 1.0))
         for name in ("min_horizon", "sim_dt", "turn_time_constant", "clearance_margin",
                      "static_speed", "goal_tolerance"):
             val = getattr(self, name)
@@ -222,6 +237,20 @@ class TTCSettings:
             if isinstance(val, bool) or not (isinstance(val, (int, float))
                                              and math.isfinite(val) and val >= 0):
                 raise ParamsError(f"ttc.{name}: must be a finite number >= 0, got {val!r}")
+
+
+def _times(name: str, value, low: float, high: float = math.inf) -> tuple[float, ...]:
+    """A tuple of numbers in ``(low, high]`` from a sequence or ``"a,b"`` (the command line)."""
+    if isinstance(value, str):
+        value = [t for t in value.replace(" ", "").strip("()[]").split(",") if t]
+    try:
+        out = tuple(float(t) for t in value)
+    except (TypeError, ValueError):
+        out = (math.nan,)
+    if not all(math.isfinite(t) and low < t <= high for t in out):
+        raise ParamsError(f"ttc.{name}: must be a tuple of numbers in ({low:g}, {high:g}], "
+                          f"got {value!r}")
+    return out
 
 
 def calc_horizon(max_v: float, max_accel: float, settings: TTCSettings) -> float:
@@ -266,7 +295,8 @@ def sample_targets(heading: float, towards: float, max_v: float, max_reverse: fl
 
 def track_targets(x, y, heading, v, omega, psi: np.ndarray, u: np.ndarray,
                   steps: np.ndarray, max_v: float, max_reverse: float, max_omega: float,
-                  max_accel: float, max_alpha: float, turn_time_constant: float
+                  max_accel: float, max_alpha: float, turn_time_constant: float,
+                  stop_after: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Roll every target out under the robot's limits (:func:`track_targets_numpy`, whose
     docstring says how); from one start state the compiled kernel runs when numba is installed
@@ -274,18 +304,23 @@ def track_targets(x, y, heading, v, omega, psi: np.ndarray, u: np.ndarray,
     kern = compiled()
     if kern is None or not all(np.ndim(a) == 0 for a in (x, y, heading, v, omega)):
         return track_targets_numpy(x, y, heading, v, omega, psi, u, steps, max_v, max_reverse,
-                                   max_omega, max_accel, max_alpha, turn_time_constant)
+                                   max_omega, max_accel, max_alpha, turn_time_constant,
+                                   stop_after)
     hp, inv = np.unique(np.asarray(psi, float), return_inverse=True)
+    u = np.asarray(u, float).ravel()
+    stop = np.full(u.size, steps.size, np.int64) if stop_after is None else \
+        np.asarray(stop_after, np.int64).ravel()
     return kern.track(float(x), float(y), float(heading), float(v), float(omega), hp,
-                      inv.astype(np.int64).ravel(), np.asarray(u, float).ravel(),
+                      inv.astype(np.int64).ravel(), u,
                       np.asarray(steps, float).ravel(), float(max_v), float(max_reverse),
                       float(max_omega), float(max_accel), float(max_alpha),
-                      1.0 / turn_time_constant)
+                      1.0 / turn_time_constant, stop)
 
 
 def track_targets_numpy(x, y, heading, v, omega, psi: np.ndarray, u: np.ndarray,
                         steps: np.ndarray, max_v: float, max_reverse: float, max_omega: float,
-                        max_accel: float, max_alpha: float, turn_time_constant: float
+                        max_accel: float, max_alpha: float, turn_time_constant: float,
+                        stop_after: np.ndarray | None = None
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Roll every target out under the robot's limits (the numpy reference).
 
@@ -309,6 +344,9 @@ def track_targets_numpy(x, y, heading, v, omega, psi: np.ndarray, u: np.ndarray,
         The robot's limits (m/s, m/s, rad/s, m/s^2, rad/s^2).
     turn_time_constant : float
         Heading controller time constant (s).
+    stop_after : ndarray of int, shape (S,), optional
+        From this step on, a rollout's cruise speed is 0 (it brakes while still turning
+        towards ``psi``); None: never.
 
     Returns
     -------
@@ -348,7 +386,8 @@ def track_targets_numpy(x, y, heading, v, omega, psi: np.ndarray, u: np.ndarray,
     V[:, 0] = vv
     for k in range(K):                         # speed, step by step
         h = float(steps[k])
-        v_des = np.minimum(np.maximum(u * COS[inv, k], -max_reverse), max_v)
+        uk = u if stop_after is None else np.where(k < stop_after, u, 0.0)
+        v_des = np.minimum(np.maximum(uk * COS[inv, k], -max_reverse), max_v)
         vv = np.minimum(np.maximum(v_des, vv - max_accel * h), vv + max_accel * h)
         V[:, k + 1] = vv
     # positions, all steps at once: Simpson's rule on the exact heading and speed
@@ -773,8 +812,9 @@ def ttc_control(x: float, y: float, heading: float, v: float, omega: float, limi
         ``navigation(X, Y)``: path length to the goal (m) round static obstacles
         (:class:`~comet_opt.planners.navigation.NavigationFunction`); the straight line when
         None.
-    previous : (float, float), optional
-        The previous step's chosen target ``(psi, u)``, tried again (``keep_target``).
+    previous : (float, float) or (float, float, float or None), optional
+        The previous step's chosen target ``(psi, u)``, tried again (``keep_target``), with
+        the time (s, from the previous step) at which it brakes (``info["brake"]``).
     group_of : ndarray of int, shape (N,), optional
         Each person's known group (-1: alone), for the wall-aware prediction
         (:func:`group_labels`).
@@ -787,7 +827,8 @@ def ttc_control(x: float, y: float, heading: float, v: float, omega: float, limi
         ``mode`` (``free``: no predicted collision within the horizon; ``evade``: every
         rollout meets someone, the latest meeting is weighed against progress; ``wall``: every
         rollout touches a wall), ``ttc`` (s) and ``clearance`` (m) of the chosen rollout,
-        ``target`` ``(psi, u)``, ``candidates`` and ``horizon`` (s).
+        ``target`` ``(psi, u)``, ``brake`` (s from now: when the chosen rollout brakes, None
+        if it does not), ``candidates`` and ``horizon`` (s).
     """
     s = settings
     max_v, max_a = float(limits.max_v), float(limits.max_accel)
@@ -801,12 +842,26 @@ def ttc_control(x: float, y: float, heading: float, v: float, omega: float, limi
     towards = direction if direction is not None else math.atan2(goal[1] - y, goal[0] - x)
     soft = s.cap_evasion and speed_cap is not None
     psi, u = sample_targets(heading, towards, max_v, max_rev, s, None if soft else speed_cap)
+    stop = np.full(psi.size, K, np.int64)      # the step from which each rollout brakes
+    if s.stop_times:                           # the fan again, braking after stop_times
+        go = u > 0.0
+        if s.stop_fractions is not None:
+            go &= np.isin(u, max_v * np.asarray(s.stop_fractions, float))
+        go = np.flatnonzero(go)
+        for ts in s.stop_times:
+            k = int(np.searchsorted(times, ts - 1e-9))
+            if 0 < k < K:
+                psi, u = np.append(psi, psi[go]), np.append(u, u[go])
+                stop = np.append(stop, np.full(go.size, k, np.int64))
     if previous is not None:
         pu = previous[1] if speed_cap is None or soft else min(previous[1], speed_cap)
         psi, u = np.append(psi, previous[0]), np.append(u, pu)
+        brake = previous[2] if len(previous) > 2 else None     # still braking at the same time
+        stop = np.append(stop, K if brake is None else
+                         int(np.searchsorted(times, brake - dt - 1e-9)))
     X, Y, TH, V, W = track_targets(x, y, heading, v, omega, psi, u, steps, max_v, max_rev,
                                   float(limits.max_omega), max_a, float(limits.max_alpha),
-                                  s.turn_time_constant)
+                                  s.turn_time_constant, stop)
     scene = PredictedScene.build(people_p, people_v, people_r, float(limits.radius), walls,
                                  times, relaxed, s.predict_walls, group_of)
     cost, ttc, clearance, wall_ok = calc_rollout_costs(X, Y, x, y, goal, direction, times,
@@ -823,7 +878,8 @@ def ttc_control(x: float, y: float, heading: float, v: float, omega: float, limi
         "evade" if np.isfinite(ttc[wall_ok]).all() else "free")
     info = {"mode": mode, "ttc": float(ttc[best]), "clearance": float(clearance[best]),
             "target": (float(psi[best]), float(u[best])), "candidates": int(psi.size),
-            "horizon": float(times[-1])}
+            "horizon": float(times[-1]),
+            "brake": float(times[stop[best]]) if stop[best] < K else None}
     return float(V[best, 1]), float(W[best, 1]), info
 
 
@@ -912,6 +968,8 @@ class TTCPlanner(BasePlanner):
                                  s.social_margin, s.wall_margin, s.static_speed,
                                  relaxed_ids) if s.navigation else None
         prev = self.last_info.get("target") if s.keep_target else None
+        if prev is not None:
+            prev = prev + (self.last_info.get("brake"),)
         cmd, self.last_info = ttc_observation_control(observation, self.robot, s, radius,
                                                       direction, relaxed_ids, speed_cap, nf,
                                                       prev)

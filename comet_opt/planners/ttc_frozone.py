@@ -18,8 +18,14 @@ __all__ = ["FrozoneTTCOptions", "FrozoneTTC"]
 
 @dataclass(frozen=True)
 class FrozoneTTCOptions(DeviationOptions):
-    """The deviation layer's options (:class:`DeviationOptions`) and the sampler's (``ttc``)."""
+    """The deviation layer's options (:class:`DeviationOptions`) and the sampler's (``ttc``).
 
+    ``infeasible_speed`` is 0.75 here (0.5 under DWA): the sampler takes full responsibility
+    among walkers who do not react, and a robot at half speed is caught by the ones walking
+    its way (``docs/evaluation.md``, tuning seeds).
+    """
+
+    infeasible_speed: float = 0.75
     ttc: TTCSettings = TTCSettings()
 
 
