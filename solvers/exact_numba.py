@@ -149,19 +149,25 @@ def _blocks(path, edges, e0, e1, bl, ux, uy, r, tol):
             if r * (edges[i, 0] * ux + edges[i, 1] * uy) - bl[i] >= -tol:
                 return False
         return True
+    # the interval lo < s < hi of the segment inside the shrunk zone; 0 <= lo < hi holds at
+    # the top of every step, so a bound q = num / den <= 0 decides without the division:
+    # an upper one empties the interval, a lower one changes nothing
     lo = 0.0
     hi = r
     for i in range(e0, e1):
         den = edges[i, 0] * ux + edges[i, 1] * uy
         num = bl[i] - tol
         if den > 0.0:
+            if num <= 0.0:
+                return False
             q = num / den
             if q < hi:
                 hi = q
         elif den < 0.0:
-            q = num / den
-            if q > lo:
-                lo = q
+            if num < 0.0:
+                q = num / den
+                if q > lo:
+                    lo = q
         elif num <= 0.0:
             return False
         if not lo < hi:
