@@ -7,6 +7,8 @@ noisy and CPUs differ). Problems are inflated random crowds' PFZs (octagon-infla
 both modes), the realistic mix of issue 15. Rows (us per solve: median and p90):
 
 * ``exact``: :func:`comet_opt.solvers.exact.solve`, the compiled kernel (problem record built);
+* ``exact-kernel``: the compiled one-problem kernel alone on the record (what ``exact`` costs
+  without building the Python result: the wrapper's share is ``exact`` minus this);
 * ``exact-cold``: the same on a problem solved for the first time (its record built in the
   timing, as on a control tick);
 * ``exact-numpy``: :func:`~comet_opt.solvers.exact.solve_reference`, the numpy reference;
@@ -23,9 +25,9 @@ both modes), the realistic mix of issue 15. Rows (us per solve: median and p90):
   problem's record built in the timing, in Python); ``batched-kernel-Nt`` the kernel alone on
   a packed batch. Problems per second; ``vs scalar`` against ``exact`` in a loop (one core).
 
-The exact, exact-cold, exact-numpy and daqp-qp rows are timed in turns (each repeat runs every
-solver over all problems, the order rotating), so that load swings on a shared machine hit all
-of them alike.
+The exact, exact-kernel, exact-cold, exact-numpy and daqp-qp rows are timed in turns (each
+repeat runs every solver over all problems, the order rotating), so that load swings on a
+shared machine hit all of them alike.
 
 ``--agreement N`` solves N random problems (crowds, random polygons, far coordinates, both
 modes) with the kernel, the batched path and the numpy reference and counts disagreements
@@ -52,9 +54,9 @@ import numpy as np
 
 from comet_opt import CometParams
 from comet_opt.method.freezing_zone import inflate
-from comet_opt.solvers import DeviationProblem, Zone
+from comet_opt.solvers import DeviationProblem, Zone, exact
 from comet_opt.solvers.batched import MODE_NAMES, FlatBatch, pack_flat, solve_flat
-from comet_opt.solvers.exact import blocked_mask, solve, solve_reference, warm_up
+from comet_opt.solvers.exact import blocked_mask, record, solve, solve_reference, warm_up
 
 GRID = 3600          # brute-force reference: 0.1 deg steps
 GRID_PHI = np.linspace(-math.pi, math.pi, GRID, endpoint=False)
@@ -261,7 +263,10 @@ def main(argv=None) -> int:
 
     t_warm += exact_numba.warm_up(batched=True)     # no batched row pays for a load
     rng = np.random.default_rng(0)
-    rows, pool = [], {name: [] for name in ("exact", "exact-cold", "exact-numpy", "daqp-qp")}
+    kernel = exact._KERNEL[0]                         # the entry point exact.solve calls
+    scratch = np.empty(exact._SCRATCH_SIZE)
+    rows, pool = [], {name: [] for name in ("exact", "exact-kernel", "exact-cold", "exact-numpy",
+                                            "daqp-qp")}
     by_zones: dict[int, list] = {n: [] for n in ZONES}
     scalar_mean, exact_ts = {}, {}
     for constraint in ("endpoint", "path"):
@@ -274,6 +279,7 @@ def main(argv=None) -> int:
             qps = {id(p): daqp_qp(p) for p in probs}
             timed = time_interleaved({
                 "exact": (solve, lambda p: p),
+                "exact-kernel": (lambda a: kernel(*a), lambda p: (record(p), scratch)),
                 "exact-cold": (solve, fresh),
                 "exact-numpy": (solve_reference, lambda p: p),
                 "daqp-qp": (lambda q: daqp.solve(*q), lambda p, qps=qps: qps[id(p)]),

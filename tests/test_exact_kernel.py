@@ -196,3 +196,20 @@ def test_lazy_certificate_has_the_kernels_cuts():
             or np.allclose(np.ravel(cert.free_intervals()),
                            np.ravel(exact.solve_reference(p).certificate.free_intervals()),
                            rtol=0, atol=1e-12)
+
+
+def test_fallback_order_is_a_stable_sort():
+    """The fallback candidates are ordered in place (insertion sort up to 32, argsort beyond):
+    ascending cohesion, ties lower row first, as ``np.argsort(kind="mergesort")``."""
+    from comet_opt.solvers.exact_numba import _sort_candidates
+
+    rng = np.random.default_rng(14)
+    for nc in (0, 1, 2, 5, 31, 32, 33, 80):
+        for _ in range(20):
+            key = rng.integers(0, 4, nc).astype(float) + rng.choice([0.0, 0.5], nc)
+            cand = np.sort(rng.choice(200, nc, replace=False)).astype(np.int64)
+            want = cand[np.argsort(key, kind="mergesort")]
+            k, c = np.concatenate([key, [9.0]]), np.concatenate([cand, [-7]])
+            _sort_candidates(c, k, nc)
+            assert np.array_equal(c[:nc], want) and c[nc] == -7 and k[nc] == 9.0
+            assert np.array_equal(k[:nc], np.sort(key))
