@@ -37,6 +37,7 @@ VARIANTS = {
     "people walk through walls (no wall-aware prediction)": {"predict_walls": False},
     "previous target not kept": {"keep_target": False},
     "no at-fault term": {"fault_weight": 0.0},
+    "no braking copies of the fan": {"stop_times": ()},
     "hard speed cap (a deviation layer's slow-down)": {"cap_evasion": False},
 }
 RATES = ("collision", "collision_at_fault", "success", "success_collision_free", "frozen")
