@@ -146,3 +146,30 @@ def test_trials_do_not_depend_on_numpy_simd_kernels():
                           cwd=HERE, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads(proc.stdout.strip().splitlines()[-1]) == trial_digests(planners)
+
+
+def test_zone_hull_is_shapely_s_counter_clockwise_ring_vertex_for_vertex():
+    # Zone builds its hull with shapely's functions (not its classes' methods, for speed):
+    # the vertices, their order and the first one must stay those of
+    # orient(MultiPoint(points).convex_hull), since the solvers' tie-breaks follow them
+    from shapely.geometry import MultiPoint, Polygon
+    from shapely.geometry.polygon import orient
+
+    rng = np.random.default_rng(5)
+    sets = [rng.normal(size=(int(rng.integers(1, 40)), 2)) * rng.uniform(1e-6, 5)
+            + rng.uniform(-20, 20, 2) for _ in range(600)]
+    sets += [np.round(rng.uniform(-2, 2, (int(rng.integers(1, 30)), 2)), 1)   # collinear,
+             for _ in range(400)]                                              # repeated
+    checked = 0
+    for pts in sets:
+        hull = MultiPoint(pts).convex_hull
+        z = Zone(pts)
+        if not isinstance(hull, Polygon):
+            assert not z.has_interior
+            continue
+        v = np.asarray(orient(hull, sign=1.0).exterior.coords)[:-1]
+        v = v[np.any(v != np.roll(v, -1, axis=0), axis=1)]
+        if z.has_interior:
+            assert np.array_equal(z.vertices, v)
+            checked += 1
+    assert checked > 800

@@ -154,14 +154,16 @@ class Zone:
             object.__setattr__(self, "velocity", vel)
         pts.setflags(write=False)
         object.__setattr__(self, "polygon", pts)
-        hull = MultiPoint(pts).convex_hull
+        # shapely's functions rather than its classes' methods (the same GEOS calls, a
+        # fraction of the Python overhead: zones are built every control step)
+        hull = shapely.convex_hull(shapely.multipoints(pts))
         v = None
         if isinstance(hull, Polygon):
-            hull = shapely.geometry.polygon.orient(hull, sign=1.0)
-            v = np.asarray(hull.exterior.coords, dtype=float)[:-1]
-            v = v[np.any(v != np.roll(v, -1, axis=0), axis=1)]     # no zero-length edges
-            if hull.area > 0.0 and len(v) >= 3:
-                e = np.roll(v, -1, axis=0) - v
+            hull = shapely.orient_polygons(hull)            # exterior counter-clockwise
+            v = shapely.get_coordinates(shapely.get_exterior_ring(hull))[:-1]
+            v = v[np.any(v != _next(v), axis=1)]                  # no zero-length edges
+            if shapely.area(hull) > 0.0 and len(v) >= 3:
+                e = _next(v) - v
                 n = np.stack([e[:, 1], -e[:, 0]], axis=1)
                 n /= np.hypot(n[:, 0], n[:, 1])[:, None]   # hypot: no underflow on tiny edges
                 b = np.einsum("ij,ij->i", n, v)
@@ -199,6 +201,11 @@ class Zone:
     def to_json(self) -> dict[str, Any]:
         return {"polygon": self.vertices.tolist(), "cohesion": self.cohesion, "kind": self.kind,
                 "members": list(self.members)}
+
+
+def _next(v: np.ndarray) -> np.ndarray:
+    """Each vertex's successor round the ring (``np.roll(v, -1, axis=0)``, without its cost)."""
+    return np.concatenate((v[1:], v[:1]))
 
 
 def _vec2(value, name: str) -> np.ndarray:
