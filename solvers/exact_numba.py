@@ -678,6 +678,8 @@ def _views(rec, o):
     (exact.RECORD_HEAD)."""
     K = int(rec[o + 9])
     E = int(rec[o + 10])
+    if K < 0 or E < 0 or o + 11 + 4 * K + 6 * E > rec.size:   # the views are unchecked
+        raise ValueError("record: its zone and edge counts overrun the buffer")
     return _f1(rec, o, 11), _f2(rec, o + 11, (K, 4)), _f2(rec, o + 11 + 4 * K, (E, 6))
 
 
@@ -723,6 +725,8 @@ def solve_record(rec, cuts):
     """One problem's record (:func:`comet_opt.solvers.exact.record`): ``(mode code, phi, zone
     index or -1, n_cuts, target x, target y, objective)``; ``cuts[:n_cuts]`` receives the raw
     cut deviations (``cuts`` needs ``3 E`` entries)."""
+    if cuts.size < 3 * int(rec[10]):
+        raise ValueError("cuts: needs 3 entries per edge of the record")
     mode, phi, zone, n, tx, ty, obj, _ = _solve_record(rec, cuts)
     return mode, phi, zone, n, tx, ty, obj
 

@@ -213,3 +213,25 @@ def test_fallback_order_is_a_stable_sort():
             _sort_candidates(c, k, nc)
             assert np.array_equal(c[:nc], want) and c[nc] == -7 and k[nc] == 9.0
             assert np.array_equal(k[:nc], np.sort(key))
+
+
+@pytest.mark.skipif(not HAS_NUMBA, reason="numba (extra [fast]) is not installed")
+def test_a_record_that_overruns_its_buffer_is_refused_not_read():
+    """The kernel reads a record through unchecked views: a record whose zone or edge counts
+    overrun it, or a cuts buffer too short, is a ValueError naming it (not a stray read)."""
+    from comet_opt.solvers.exact_numba import solve_record, solve_scratch
+
+    rng = np.random.default_rng(3)
+    rec = exact.record(random_problem(rng))
+    while int(rec[10]) == 0:
+        rec = exact.record(random_problem(rng))
+    E = int(rec[10])
+    short = rec[:-1].copy()
+    for bad in (short, np.r_[rec[:10], -1.0, rec[11:]]):
+        with pytest.raises(ValueError, match="record"):
+            solve_record(bad, np.empty(3 * E + 3))
+        with pytest.raises(ValueError, match="record"):
+            solve_scratch(bad, np.empty(1))
+    with pytest.raises(ValueError, match="cuts"):
+        solve_record(rec, np.empty(3 * E - 1))
+    assert solve_record(rec, np.empty(3 * E))[0] in (0, 1, 2, 3)
