@@ -104,6 +104,37 @@ def test_wall_gaps_are_the_numpy_ones_bit_for_bit():
                       ttc.calc_wall_gaps_numpy(X, Y, walls, 0.2))
 
 
+def test_rollout_tails_are_the_numpy_ones_bit_for_bit(numpy_kernels):
+    """The costs' tails (arrival at the goal, the times to collision and to an at-fault
+    contact, the clearance, the wall gaps, hard and soft walls) on random rollouts and people,
+    some of them arriving, some touching at the start: ``calc_rollout_costs`` both ways."""
+    rng = np.random.default_rng(13)
+    for case in range(80):
+        args = _rollouts(rng)
+        X, Y, TH, V, _ = ttc.track_targets(*args)
+        K1 = X.shape[1]
+        times = np.concatenate([[0.0], np.cumsum(args[7])])
+        x, y = X[0, 0], Y[0, 0]
+        N = int(rng.integers(0, 20))
+        P = np.c_[rng.uniform(-4, 4, N), rng.uniform(-2, 2, N)] + [x, y]
+        Vp = rng.uniform(-1.3, 1.3, (N, 2)) * (rng.random((N, 1)) < 0.8)   # some standing
+        walls = np.array([[[x - 20, y - 2.0], [x + 20, y - 2.0]],
+                          [[x - 20, y + 2.0], [x + 20, y + 2.0]]])[: int(rng.integers(0, 3))]
+        goal = np.array([x, y]) + rng.uniform(-2.5, 2.5, 2)   # often within reach: arrivals
+        s = ttc.TTCSettings(walls_hard=bool(case % 3), fault_weight=float(case % 2) * 3.0)
+        relaxed = rng.random(N) < 0.2 if case % 4 == 0 else None
+        scene = ttc.PredictedScene.build(P, Vp, np.full(N, 0.3), 0.2, walls.reshape(-1, 2, 2),
+                                         times, relaxed, bool(case % 2))
+        call = (X, Y, x, y, goal, None if case % 5 else 0.3, times, scene, 0.7,
+                float(times[-1]), s, None, TH, V)
+        got = ttc.calc_rollout_costs(*call)
+        ref = numpy_kernels(ttc.calc_rollout_costs, *call)
+        assert all(_equal(a, b) for a, b in zip(got, ref, strict=True)), case
+        arr = ttc.calc_arrival(X, Y, goal, 0.3)
+        assert _equal(arr, numpy_kernels(ttc.calc_arrival, X, Y, goal, 0.3))
+        assert K1 == X.shape[1]
+
+
 def test_grid_dijkstra_is_scipys_bit_for_bit():
     """Random obstacles, with walled-off pockets (unreachable cells stay inf)."""
     rng = np.random.default_rng(5)

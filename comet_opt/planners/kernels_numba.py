@@ -178,6 +178,60 @@ def person_gaps(X, Y, PX, PY, thr, contact, keep, relevant, same, VC, VS, moving
 
 
 @njit(**_JIT)
+def arrival(X, Y, gx, gy, tol):
+    """``calc_arrival``: the first sample of each rollout within ``tol`` of ``(gx, gy)``,
+    ``K + 1`` when none."""
+    S, K1 = X.shape
+    out = np.full(S, K1, np.int64)
+    for s in range(S):
+        for k in range(K1):
+            if math.hypot(gx - X[s, k], gy - Y[s, k]) <= tol:
+                out[s] = k
+                break
+    return out
+
+
+@njit(**_JIT)
+def first_crossing(gaps, arrival, times, offset):
+    """``calc_time_to_collision`` of ``gaps - offset`` with every sample after a rollout's
+    ``arrival`` taken as ``inf`` (the trial is over there)."""
+    S, K1 = gaps.shape
+    out = np.full(S, np.inf)
+    for s in range(S):
+        last = arrival[s] if arrival[s] < K1 else K1 - 1
+        for k in range(last + 1):
+            g1 = gaps[s, k] - offset
+            if g1 < 0.0:
+                if k == 0:
+                    out[s] = 0.0
+                else:
+                    g0 = gaps[s, k - 1] - offset
+                    frac = g0 / _max(g0 - g1, 1e-12) if math.isfinite(g0) else 1.0
+                    out[s] = times[k - 1] + frac * (times[k] - times[k - 1])
+                break
+    return out
+
+
+@njit(**_JIT)
+def min_until(A, arrival):
+    """Each row's smallest entry up to and including its ``arrival`` sample (``inf`` when
+    empty): ``np.where(after, inf, A).min(axis=1)``."""
+    S, K1 = A.shape
+    out = np.full(S, np.inf)
+    for s in range(S):
+        last = arrival[s] if arrival[s] < K1 else K1 - 1
+        m = np.inf
+        for k in range(last + 1):
+            a = A[s, k]
+            if a < m or a != a:             # np.min: a NaN wins
+                m = a
+                if a != a:
+                    break
+        out[s] = m
+    return out
+
+
+@njit(**_JIT)
 def wall_gaps(X, Y, walls, radius):
     """``calc_wall_gaps`` on ``walls`` ``(M, 2, 2)`` (at least one)."""
     S, K1 = X.shape
@@ -306,6 +360,9 @@ def warm_up() -> None:
     person_gaps(z, z, z, z, np.ones(1), np.ones(1), np.ones(1, np.bool_),
                 np.zeros(1, np.int64), True, z, z, np.zeros((1, 2), np.bool_), True)
     wall_gaps(z, z, np.zeros((1, 2, 2)), 0.1)
+    arrival(z, z, 0.0, 0.0, 0.1)
+    first_crossing(z, np.zeros(1, np.int64), np.zeros(2), 0.0)
+    min_until(z, np.zeros(1, np.int64))
     grid_dijkstra(np.zeros((2, 2), np.bool_), np.zeros(2, np.int64), np.ones(1, np.int64),
                   np.zeros(1, np.int64), np.ones(1))
     nav_lookup(np.zeros(1), np.zeros(1), 1.0, 0.0, 0.0, 0.0, 0.1, np.zeros((2, 2)))

@@ -617,6 +617,10 @@ def calc_arrival(X: np.ndarray, Y: np.ndarray, goal: np.ndarray, tolerance: floa
                  ) -> np.ndarray:
     """Index of the first rollout sample within ``tolerance`` (m) of ``goal``, shape ``(S,)``;
     ``K + 1`` (past the end) for rollouts that do not get there."""
+    kern = compiled()
+    if kern is not None and X.ndim == 2:
+        return kern.arrival(np.ascontiguousarray(X, float), np.ascontiguousarray(Y, float),
+                            float(goal[0]), float(goal[1]), float(tolerance))
     near = np.hypot(goal[0] - X, goal[1] - Y) <= tolerance
     return np.where(near.any(axis=1), np.argmax(near, axis=1), X.shape[1])
 
@@ -734,7 +738,8 @@ def calc_rollout_costs(X: np.ndarray, Y: np.ndarray, x: float, y: float,
     t_fault = np.full(S, np.inf)
     clearance = np.full(S, np.inf)
     arrival = calc_arrival(X, Y, goal, s.goal_tolerance)
-    after = np.arange(X.shape[1])[None, :] > arrival[:, None]     # (S, K+1): trial over
+    kern = compiled()       # the compiled tails take arrival itself, numpy a mask
+    after = None if kern is not None else np.arange(X.shape[1])[None, :] > arrival[:, None]
     P = scene.positions
     if P.shape[0]:
         now = np.hypot(P[:, 0] - x, P[:, 1] - y) - scene.contact                # (N,)
@@ -751,24 +756,36 @@ def calc_rollout_costs(X: np.ndarray, Y: np.ndarray, x: float, y: float,
             motion = (V * np.cos(TH), V * np.sin(TH), np.abs(V) > s.fault_speed)
         G, C, F = calc_person_gap_minima(X, Y, scene.predicted, thr, scene.contact, keep,
                                          s.clearance_margin, motion)
-        ttc = calc_time_to_collision(np.where(after, np.inf, G), times)
-        clearance = np.where(after, np.inf, C).min(axis=1)
-        if F is not None:
-            t_fault = calc_time_to_collision(np.where(after, np.inf, F), times)
+        if kern is not None:
+            ttc = kern.first_crossing(G, arrival, times, 0.0)
+            clearance = kern.min_until(C, arrival)
+            if F is not None:
+                t_fault = kern.first_crossing(F, arrival, times, 0.0)
+        else:
+            ttc = calc_time_to_collision(np.where(after, np.inf, G), times)
+            clearance = np.where(after, np.inf, C).min(axis=1)
+            if F is not None:
+                t_fault = calc_time_to_collision(np.where(after, np.inf, F), times)
     progress = calc_goal_progress(X, Y, x, y, goal, direction, arrival, times, max_v,
                                   navigation)
     ok = np.ones(S, bool)
-    wall_gaps = None
+    wall_gap = None                     # (S,): each rollout's smallest gap to a wall
     if scene.walls.shape[0]:
-        wall_gaps = np.where(after, np.inf, calc_wall_gaps(X, Y, scene.walls, scene.radius))
-        if not s.walls_hard:            # walls count like people, in the time to collision
-            ttc = np.minimum(ttc, calc_time_to_collision(wall_gaps - s.wall_margin, times))
+        W = calc_wall_gaps(X, Y, scene.walls, scene.radius)
+        if kern is not None:
+            wall_gap = kern.min_until(W, arrival)
+            if not s.walls_hard:        # walls count like people, in the time to collision
+                ttc = np.minimum(ttc, kern.first_crossing(W, arrival, times, s.wall_margin))
+        else:
+            W = np.where(after, np.inf, W)
+            wall_gap = W.min(axis=1)
+            if not s.walls_hard:
+                ttc = np.minimum(ttc, calc_time_to_collision(W - s.wall_margin, times))
     cost = calc_costs(progress, ttc, clearance, max_v, horizon, s)
     if s.fault_weight > 0:
         cost = cost + np.where(np.isfinite(t_fault),
                                s.fault_weight / np.maximum(t_fault, 1e-3), 0.0)
-    if wall_gaps is not None and s.walls_hard:
-        wall_gap = wall_gaps.min(axis=1)
+    if wall_gap is not None and s.walls_hard:
         ok = wall_gap >= s.wall_margin
         cost = np.where(ok, cost, np.inf) if ok.any() else -wall_gap
     return cost, ttc, clearance, ok
