@@ -1,12 +1,16 @@
 """The planners' hot loops compiled with numba (extra ``[fast]``), bit for bit the numpy code's.
 
-Five kernels, each the compiled twin of a numpy function that stays the reference it is tested
+Eight kernels, each the compiled twin of numpy code that stays the reference it is tested
 against (``tests/test_planner_kernels.py``: ``np.array_equal``, not a tolerance):
 
 * :func:`track` -- :func:`comet_opt.planners.ttc.track_targets` from one start state;
 * :func:`person_gaps` -- :func:`comet_opt.planners.ttc.calc_person_gap_minima`'s loop over
   the people within reach;
 * :func:`wall_gaps` -- :func:`comet_opt.planners.ttc.calc_wall_gaps`;
+* :func:`arrival`, :func:`first_crossing`, :func:`min_until` -- the tails of
+  :func:`comet_opt.planners.ttc.calc_rollout_costs`: ``calc_arrival``, and
+  ``calc_time_to_collision`` and the row minima of the gaps with what follows an arrival
+  masked;
 * :func:`nav_lookup` -- :class:`comet_opt.planners.navigation.NavigationFunction`'s lookup;
 * :func:`grid_dijkstra` -- the 16-connected grid Dijkstra of
   :func:`comet_opt.planners.navigation.navigation_function` (scipy's ``csgraph.dijkstra``
