@@ -87,7 +87,7 @@ __all__ = ["TTCSettings", "TTCPlanner", "PredictedScene", "calc_horizon", "sampl
            "calc_time_to_collision", "calc_arrival",
            "calc_goal_progress", "calc_costs", "calc_rollout_costs", "ttc_control",
            "ttc_observation_control", "standing_navigation", "person_radii", "group_labels",
-           "TTCOptions"]
+           "TTCOptions", "INFEASIBLE_SPEED"]
 
 
 @dataclass(frozen=True)
@@ -204,21 +204,13 @@ class TTCSettings:
                 or self.n_headings < 4:
             raise ParamsError(f"ttc.n_headings: must be an integer >= 4, got "
                               f"{self.n_headings!r}")
-        fr = self.speed_fractions
-        if isinstance(fr, str):              # the command line: "0,0.5,1"
-            fr = fr.replace(" ", "").strip("()[]").split(",")
-        try:
-            fr = tuple(float(f) for f in fr)
-        except (TypeError, ValueError):
-            fr = ()
-        if not fr or not all(0.0 <= f <= 1.0 for f in fr):
-            raise ParamsError("ttc.speed_fractions: must be a non-empty tuple of numbers in "
-                              "[0, 1]")
-        object.__setattr__(self, "speed_fractions", fr)
-        object.__setattr__(self, "stop_times", _times("stop_times", self.stop_times, 0.0))
+        object.__setattr__(self, "speed_fractions",
+                           _numbers("speed_fractions", self.speed_fractions, 0.0, 1.0,
+                                    closed=True, nonempty=True))
+        object.__setattr__(self, "stop_times", _numbers("stop_times", self.stop_times, 0.0))
         if self.stop_fractions is not None:
             object.__setattr__(self, "stop_fractions",
-                               _times("stop_fractions", self.stop_fractions, 0.0, 1.0))
+                               _numbers("stop_fractions", self.stop_fractions, 0.0, 1.0))
         for name in ("min_horizon", "sim_dt", "turn_time_constant", "clearance_margin",
                      "static_speed", "goal_tolerance"):
             val = getattr(self, name)
@@ -239,16 +231,21 @@ class TTCSettings:
                 raise ParamsError(f"ttc.{name}: must be a finite number >= 0, got {val!r}")
 
 
-def _times(name: str, value, low: float, high: float = math.inf) -> tuple[float, ...]:
-    """A tuple of numbers in ``(low, high]`` from a sequence or ``"a,b"`` (the command line)."""
+def _numbers(name: str, value, low: float, high: float = math.inf, closed: bool = False,
+             nonempty: bool = False) -> tuple[float, ...]:
+    """A tuple of finite numbers in ``(low, high]`` (``[low, high]`` when ``closed``) from a
+    sequence or from the command line's ``"a,b"`` (``""`` or ``"()"``: empty)."""
     if isinstance(value, str):
-        value = [t for t in value.replace(" ", "").strip("()[]").split(",") if t]
+        text = value.replace(" ", "").strip("()[]")
+        value = text.split(",") if text else []
     try:
         out = tuple(float(t) for t in value)
     except (TypeError, ValueError):
         out = (math.nan,)
-    if not all(math.isfinite(t) and low < t <= high for t in out):
-        raise ParamsError(f"ttc.{name}: must be a tuple of numbers in ({low:g}, {high:g}], "
+    if (nonempty and not out) or not all(
+            math.isfinite(t) and (low <= t if closed else low < t) and t <= high for t in out):
+        raise ParamsError(f"ttc.{name}: must be a {'non-empty ' if nonempty else ''}tuple of "
+                          f"numbers in {'[' if closed else '('}{low:g}, {high:g}], "
                           f"got {value!r}")
     return out
 
@@ -738,8 +735,24 @@ def calc_rollout_costs(X: np.ndarray, Y: np.ndarray, x: float, y: float,
     t_fault = np.full(S, np.inf)
     clearance = np.full(S, np.inf)
     arrival = calc_arrival(X, Y, goal, s.goal_tolerance)
-    kern = compiled()       # the compiled tails take arrival itself, numpy a mask
-    after = None if kern is not None else np.arange(X.shape[1])[None, :] > arrival[:, None]
+    # what follows an arrival does not count: the time to collision of ``A - offset`` and the
+    # row minima of ``A`` up to each rollout's arrival (compiled, or numpy on a mask)
+    kern = compiled()
+    if kern is not None:
+        def crossing(A, offset=0.0):
+            return kern.first_crossing(A, arrival, times, offset)
+
+        def row_min(A):
+            return kern.min_until(A, arrival)
+    else:
+        after = np.arange(X.shape[1])[None, :] > arrival[:, None]         # (S, K+1)
+
+        def crossing(A, offset=0.0):
+            A = np.where(after, np.inf, A)
+            return calc_time_to_collision(A - offset if offset else A, times)
+
+        def row_min(A):
+            return np.where(after, np.inf, A).min(axis=1)
     P = scene.positions
     if P.shape[0]:
         now = np.hypot(P[:, 0] - x, P[:, 1] - y) - scene.contact                # (N,)
@@ -756,31 +769,19 @@ def calc_rollout_costs(X: np.ndarray, Y: np.ndarray, x: float, y: float,
             motion = (V * np.cos(TH), V * np.sin(TH), np.abs(V) > s.fault_speed)
         G, C, F = calc_person_gap_minima(X, Y, scene.predicted, thr, scene.contact, keep,
                                          s.clearance_margin, motion)
-        if kern is not None:
-            ttc = kern.first_crossing(G, arrival, times, 0.0)
-            clearance = kern.min_until(C, arrival)
-            if F is not None:
-                t_fault = kern.first_crossing(F, arrival, times, 0.0)
-        else:
-            ttc = calc_time_to_collision(np.where(after, np.inf, G), times)
-            clearance = np.where(after, np.inf, C).min(axis=1)
-            if F is not None:
-                t_fault = calc_time_to_collision(np.where(after, np.inf, F), times)
+        ttc = crossing(G)
+        clearance = row_min(C)
+        if F is not None:
+            t_fault = crossing(F)
     progress = calc_goal_progress(X, Y, x, y, goal, direction, arrival, times, max_v,
                                   navigation)
     ok = np.ones(S, bool)
     wall_gap = None                     # (S,): each rollout's smallest gap to a wall
     if scene.walls.shape[0]:
         W = calc_wall_gaps(X, Y, scene.walls, scene.radius)
-        if kern is not None:
-            wall_gap = kern.min_until(W, arrival)
-            if not s.walls_hard:        # walls count like people, in the time to collision
-                ttc = np.minimum(ttc, kern.first_crossing(W, arrival, times, s.wall_margin))
-        else:
-            W = np.where(after, np.inf, W)
-            wall_gap = W.min(axis=1)
-            if not s.walls_hard:
-                ttc = np.minimum(ttc, calc_time_to_collision(W - s.wall_margin, times))
+        wall_gap = row_min(W)
+        if not s.walls_hard:            # walls count like people, in the time to collision
+            ttc = np.minimum(ttc, crossing(W, s.wall_margin))
     cost = calc_costs(progress, ttc, clearance, max_v, horizon, s)
     if s.fault_weight > 0:
         cost = cost + np.where(np.isfinite(t_fault),
@@ -947,6 +948,14 @@ def standing_navigation(obs: Observation, cache: NavigationCache, robot_radius: 
     rho = robot_radius + person_radii(stand, person_radius) + social_margin
     return cache.get(obs.robot.goal, obs.robot.position, C, rho, obs.walls,
                      robot_radius + wall_margin)
+
+
+#: The fraction of the top speed that a deviation layer's ``infeasible`` slow-down keeps on this
+#: sampler (``DeviationOptions.infeasible_speed`` of ``ttc-comet`` and ``ttc-frozone``; 0.5
+#: under DWA): the sampler takes full responsibility among walkers who do not react, and a
+#: robot at half speed is caught by the ones walking its way (``docs/evaluation.md``, tuning
+#: seeds).
+INFEASIBLE_SPEED = 0.75
 
 
 @dataclass(frozen=True)

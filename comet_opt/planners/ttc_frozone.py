@@ -11,21 +11,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .steering import DeviationOptions, SteeredPlanner
-from .ttc import TTCOptions, TTCPlanner, TTCSettings
+from .ttc import INFEASIBLE_SPEED, TTCOptions, TTCPlanner, TTCSettings
 
 __all__ = ["FrozoneTTCOptions", "FrozoneTTC"]
 
 
 @dataclass(frozen=True)
 class FrozoneTTCOptions(DeviationOptions):
-    """The deviation layer's options (:class:`DeviationOptions`) and the sampler's (``ttc``).
+    """The deviation layer's options (:class:`DeviationOptions`, with the sampler's
+    ``infeasible_speed``, :data:`~comet_opt.planners.ttc.INFEASIBLE_SPEED`) and the sampler's
+    (``ttc``)."""
 
-    ``infeasible_speed`` is 0.75 here (0.5 under DWA): the sampler takes full responsibility
-    among walkers who do not react, and a robot at half speed is caught by the ones walking
-    its way (``docs/evaluation.md``, tuning seeds).
-    """
-
-    infeasible_speed: float = 0.75
+    infeasible_speed: float = INFEASIBLE_SPEED
     ttc: TTCSettings = TTCSettings()
 
 
