@@ -14,6 +14,9 @@ rgbd
     People from the RGB-D topics through ``comet_opt.perception`` (when its pipeline exists).
 planner_node
     The ``comet_planner`` node (console script ``comet_planner``).
+executor
+    The node's executor: safety callbacks in the spinning thread, perception and planning on
+    worker threads.
 fake_turtlebot, fake_crowd
     A unicycle TurtleBot that publishes odometry (and optionally ``/clock``) and a crowd that
     publishes ``PoseArray``, for tests and demos.

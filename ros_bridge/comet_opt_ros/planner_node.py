@@ -28,8 +28,9 @@ Each command tick (the ``rate`` timer, or the first odometry message of a period
    -> zero and the reason.
 
 **Never blocks** (``docs/ros.md``): the e-stop, the watchdog and the tick run in their own
-callback group, people in another, planning in a third, on a multi-threaded executor, so
-planning never delays a stop. A people message costs O(n) numpy work on its serialized bytes
+callback group, run in the spinning thread; people in another, planning in a third, each on a
+worker thread of its own (:class:`comet_opt_ros.executor.GroupExecutor`), so planning never
+delays a stop. A people message costs O(n) numpy work on its serialized bytes
 and is then bounded to ``max_people`` within ``people_range`` (:func:`bound_detections`, with
 a diagnostic). **Deadline**: if the plan requested at one tick is not there at the next, that
 tick publishes the braking command (toward zero within the limits) and the late plan is
@@ -60,7 +61,6 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -79,6 +79,7 @@ from .conversions import (
     scene_markers,
     status_array,
 )
+from .executor import GroupExecutor
 from .safety import EmergencyStopLatch, Watchdog, approach_speed, limit_command
 from .settings import NODE_NAME, PlannerNodeSettings, SettingsError, declared_defaults
 from .tracking import BoundedDetections, PoseArrayTracker, bound_detections
@@ -590,14 +591,6 @@ class CometPlannerNode(Node):
                     self._publish(0.0, 0.0, final=True)
 
 
-def _cancel_callbacks(executor: MultiThreadedExecutor) -> None:
-    """Drop the callbacks queued on the executor's worker threads (without waiting for the one
-    that may be running: once the node is closed, no callback can publish a command)."""
-    pool = getattr(executor, "_executor", None)         # the executor's ThreadPoolExecutor
-    if pool is not None:
-        pool.shutdown(wait=False, cancel_futures=True)
-
-
 def run(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM (see :func:`main`); returns the exit status.
 
@@ -623,8 +616,10 @@ def run(args: list[str] | None = None) -> int:
         print(f"{NODE_NAME}: invalid parameter: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    # safety, perception, planning and rclpy's default group (the /clock subscription)
-    executor = MultiThreadedExecutor(num_threads=4)
+    # the safety and default groups (e-stop, watchdog, tick; /clock) in this thread, perception
+    # and planning each on a worker thread (comet_opt_ros.executor)
+    executor = GroupExecutor({"perception": node.perception_group,
+                              "planning": node.planning_group})
     executor.add_node(node)
     try:
         while rclpy.ok() and not stopping:
@@ -632,7 +627,7 @@ def run(args: list[str] | None = None) -> int:
     finally:
         node.stop_robot("shutdown")
         executor.shutdown(timeout_sec=0.0)
-        _cancel_callbacks(executor)
+        executor.drop_queued()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

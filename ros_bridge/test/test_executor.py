@@ -1,0 +1,77 @@
+"""The node's executor (comet_opt_ros.executor): safety callbacks are never held up by a slow
+group, an offloaded callback runs once per trigger, its exceptions surface."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+
+from comet_opt_ros.executor import GroupExecutor
+
+
+def _spin(executor, seconds: float, until=lambda: False) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not until():
+        executor.spin_once(timeout_sec=0.01)
+
+
+def test_a_timer_keeps_its_rate_while_an_offloaded_callback_blocks(ctx):
+    import rclpy
+
+    node = rclpy.create_node("executor_probe", context=ctx)
+    slow = MutuallyExclusiveCallbackGroup()
+    release = threading.Event()
+    runs: list[str] = []
+    ticks: list[float] = []
+
+    def blocking() -> None:
+        runs.append(threading.current_thread().name)
+        release.wait(5.0)                   # a plan that takes far longer than a period
+
+    guard = node.create_guard_condition(blocking, callback_group=slow)
+    node.create_timer(0.02, lambda: ticks.append(time.monotonic()))
+    executor = GroupExecutor({"planning": slow}, context=ctx)
+    executor.add_node(node)
+    try:
+        guard.trigger()
+        _spin(executor, 1.0)
+        # the blocked callback ran once, on its worker; the timer went on in this thread
+        assert runs and all(name.startswith("comet_planning") for name in runs)
+        assert len(runs) == 1
+        assert len(ticks) >= 25, f"{len(ticks)} timer callbacks in 1 s at 50 Hz"
+        gaps = [b - a for a, b in zip(ticks, ticks[1:], strict=False)]
+        assert max(gaps) < 0.25
+        release.set()
+        guard.trigger()                     # the group is free again: the next trigger runs
+        _spin(executor, 2.0, until=lambda: len(runs) == 2)
+        assert len(runs) == 2
+    finally:
+        release.set()
+        executor.shutdown(timeout_sec=1.0)
+        executor.drop_queued()
+        node.destroy_node()
+
+
+def test_an_offloaded_callbacks_exception_is_raised_by_the_next_spin(ctx):
+    import rclpy
+
+    node = rclpy.create_node("executor_failing", context=ctx)
+    group = MutuallyExclusiveCallbackGroup()
+
+    def failing() -> None:
+        raise RuntimeError("planner exploded")
+
+    guard = node.create_guard_condition(failing, callback_group=group)
+    executor = GroupExecutor({"planning": group}, context=ctx)
+    executor.add_node(node)
+    try:
+        guard.trigger()
+        with pytest.raises(RuntimeError, match="planner exploded"):
+            _spin(executor, 2.0)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        executor.drop_queued()
+        node.destroy_node()
