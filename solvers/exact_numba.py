@@ -109,6 +109,9 @@ if not os.environ.get("NUMBA_THREADING_LAYER"):
     numba.config.THREADING_LAYER = "forksafe"
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+# The blocking search, the avoid stage and its ties are inlined into their callers (numba IR,
+# ``inline="always"``): a call passes each array as seven or nine words on the stack, plus a
+# reference count call each way, per candidate tested; the compile time is unchanged.
 
 
 @njit(**_JIT)
@@ -116,15 +119,12 @@ def _mod2pi(a):
     """``a % (2 pi)``, Python's (and numba's) float modulo bit for bit, without a call to
     ``fmod`` when ``-2 pi < a < 4 pi`` (every angle the kernel wraps): there ``fmod(a, 2 pi)``
     is ``a`` or ``a - 2 pi``, the latter exact (Sterbenz: ``2 pi <= a < 4 pi``), and a
-    negative remainder gets ``2 pi`` added, as ``float_rem`` does; a zero is ``+0.0``."""
-    if a >= 0.0:
-        if a < _TWO_PI:
-            return a + 0.0                           # -0.0 -> +0.0, as copysign(0, 2 pi)
-        if a < 2.0 * _TWO_PI:
-            return a - _TWO_PI
-    elif a > -_TWO_PI:
-        return a + _TWO_PI
-    return a % _TWO_PI
+    negative remainder gets ``2 pi`` added, as ``float_rem`` does; a zero is ``+0.0``.
+    The three cases are selects, not branches (which one applies is the angle's luck)."""
+    if not -_TWO_PI < a < 2.0 * _TWO_PI:            # far angles and nan (rare)
+        return a % _TWO_PI
+    w = a - _TWO_PI if a >= _TWO_PI else a + 0.0     # -0.0 -> +0.0, as copysign(0, 2 pi)
+    return a + _TWO_PI if a < 0.0 else w
 
 
 @njit(**_JIT)
@@ -149,26 +149,23 @@ def _blocks(path, edges, e0, e1, bl, ux, uy, r, tol):
             if r * (edges[i, 0] * ux + edges[i, 1] * uy) - bl[i] >= -tol:
                 return False
         return True
-    # the interval lo < s < hi of the segment inside the shrunk zone; 0 <= lo < hi holds at
-    # the top of every step, so a bound q = num / den <= 0 decides without the division:
-    # an upper one empties the interval, a lower one changes nothing
+    # the interval lo < s < hi of the segment inside the shrunk zone, 0 <= lo < hi at the top
+    # of every step. Branch-free in the sign of den (it flips along the polygon in a pattern
+    # the predictor cannot learn: a mispredicted branch cost more than the division, now
+    # always taken). Each step decides as the case analysis did:
+    # - den > 0: q is an upper bound; num <= 0 gives q <= 0 (a signed zero at worst) <= lo,
+    #   which empties the interval as the early return did;
+    # - den < 0: q is a lower bound; num >= 0 gives q <= 0 <= lo, no change, as before;
+    # - den == 0 (or nan): no bound; num <= 0 means the line misses the open half-plane.
     lo = 0.0
     hi = r
     for i in range(e0, e1):
         den = edges[i, 0] * ux + edges[i, 1] * uy
         num = bl[i] - tol
-        if den > 0.0:
-            if num <= 0.0:
-                return False
-            q = num / den
-            if q < hi:
-                hi = q
-        elif den < 0.0:
-            if num < 0.0:
-                q = num / den
-                if q > lo:
-                    lo = q
-        elif num <= 0.0:
+        q = num / den
+        hi = q if (den > 0.0) & (q < hi) else hi
+        lo = q if (den < 0.0) & (q > lo) else lo
+        if (not den > 0.0) & (not den < 0.0) & (num <= 0.0):
             return False
         if not lo < hi:
             return False
@@ -209,7 +206,7 @@ def _may_block(path, circ, k, ux, uy, r):
     return dx * dx + dy * dy <= rho * rho
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def _first_blocker(path, edges, table, near, circ, skip, hint, bl, ux, uy, r, tol):
     """A zone row other than ``skip`` that blocks direction ``u`` (-1: none), trying row
     ``hint`` (the last blocker found) first; zones whose bounding circle the target or path
@@ -229,17 +226,30 @@ def _first_blocker(path, edges, table, near, circ, skip, hint, bl, ux, uy, r, to
 # -- candidates in order of distance to the goal: a lazily popped binary heap ---------------
 @njit(**_JIT)
 def _sift(heap, i, n, dist):
+    """Sift ``heap[i]`` down (a min-heap of candidates by ``dist``). The element moves into a
+    hole (its distance kept in a register, its slot written once) and the smaller child is a
+    select: the same comparisons, so the same heap as swapping, with one branch per level
+    instead of two and no reloads of ``dist`` through the stores."""
+    x = heap[i]
+    dx = dist[x]
     while True:
         c = 2 * i + 1
         if c >= n:
-            return
-        if c + 1 < n and dist[heap[c + 1]] < dist[heap[c]]:
-            c += 1
-        if dist[heap[c]] < dist[heap[i]]:
-            heap[i], heap[c] = heap[c], heap[i]
-            i = c
-        else:
-            return
+            break
+        c1 = c + 1 if c + 1 < n else c           # (no read past the heap)
+        hc = heap[c]
+        hc1 = heap[c1]
+        dc = dist[hc]
+        dc1 = dist[hc1]
+        if dc1 < dc:
+            c = c1
+            hc = hc1
+            dc = dc1
+        if not dc < dx:
+            break
+        heap[i] = hc
+        i = c
+    heap[i] = x
 
 
 @njit(**_JIT)
@@ -256,7 +266,7 @@ def _nth(q, order, heap, st, dist):
     return order[q]
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def _ties(ok, phis, dist, n_cand, best, atol):
     """SPEC §6 ties among the admissible candidates within ``atol`` of the nearest (as
     exact._pick): the smaller ``|phi|`` (within ``atol``), then ``phi > 0``, then the nearest
@@ -285,7 +295,7 @@ def _ties(ok, phis, dist, n_cand, best, atol):
     return pick
 
 
-@njit(**_JIT)
+@njit(inline="always", **_JIT)
 def _avoid(path, edges, table, near, circ, bl, phis, dist, order, heap, st, ok, ux, uy, first,
            n_cand, heading, r, tol, atol, has_goal):
     """The best candidate no zone blocks, or -1. ``first[t]`` records a blocker of each
@@ -296,16 +306,20 @@ def _avoid(path, edges, table, near, circ, bl, phis, dist, order, heap, st, ok, 
     hint_hi = -1
     phi_g = phis[1]
     q = 0
+    # the heap's counters in registers (st shares its buffer with order and heap, so every
+    # store to those reloaded them); written back below, for the fallback's _nth
+    popped = st[0]
+    left = st[1]
     while True:
         # the q-th nearest candidate and its direction (:func:`_nth` written out: a
         # call passing arrays costs reference counts, atomic operations, per candidate)
-        while st[0] <= q and st[1] > 0:
-            order[st[0]] = heap[0]
-            st[0] += 1
-            st[1] -= 1
-            heap[0] = heap[st[1]]
-            _sift(heap, 0, st[1], dist)
-        if st[0] <= q:
+        while popped <= q and left > 0:
+            order[popped] = heap[0]
+            popped += 1
+            left -= 1
+            heap[0] = heap[left]
+            _sift(heap, 0, left, dist)
+        if popped <= q:
             break
         t = order[q]
         q += 1
@@ -330,6 +344,8 @@ def _avoid(path, edges, table, near, circ, bl, phis, dist, order, heap, st, ok, 
         ok[t] = True
         if best == math.inf:
             best = dist[t]
+    st[0] = popped
+    st[1] = left
     if best == math.inf:
         return -1
     return _ties(ok, phis, dist, n_cand, best, atol)
@@ -389,8 +405,10 @@ def _decide(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, 
     edge rows (views of the record); the rest is scratch (:func:`_carve`), at least as long
     as this problem needs.
 
-    Returns ``(mode, phi, zone row or -1, n_cuts, tolerance, r, heading)``; ``cuts[:n_cuts]``
-    holds the raw cut deviations afterwards (none in mode free).
+    Returns ``(mode, phi, zone row or -1, n_cuts, tolerance, r, heading, cos, sin)``;
+    ``cuts[:n_cuts]`` holds the raw cut deviations afterwards (none in mode free). ``cos`` and
+    ``sin`` are those of ``heading + phi`` when a stage already computed them (the answer's
+    direction, tested: the same expression, so the same bits), else nan.
     """
     cx, cy, vx, vy, gx, gy, h, cap = head[0], head[1], head[2], head[3], head[4], head[5], \
         head[6], head[7]
@@ -436,21 +454,30 @@ def _decide(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, 
             near[k] = True
     for k in range(nk):          # radius grown: rounding of the centre and of the distance
         circ[k, 2] = circ[k, 2] * (1.0 + 1e-12) + 0.5 * tol
+    # 2. free
+    # (the direction of heading + 0.0, as _finish takes it: the same as heading's but for the
+    # sign of a zero sine, which no test can see: a signed zero only ever meets a comparison)
+    a0 = heading + 0.0
+    c0 = math.cos(a0)
+    s0 = math.sin(a0)
+    if _first_blocker(path, edges, table, near, circ, -1, -1, bl, c0, s0, r, tol) < 0:
+        return FREE, 0.0, -1, 0, tol, r, heading, c0, s0
+    # the goal direction, which only the stages after free use (a hypot and an atan2 saved
+    # when free)
     atol = tol / r
     dx = gx - cx
     dy = gy - cy
     has_goal = math.hypot(dx, dy) > tol
     phi_g = _wrap_pi(math.atan2(dy, dx) - heading) if has_goal else 0.0
-    # 2. free
-    if _first_blocker(path, edges, table, near, circ, -1, -1, bl, math.cos(heading),
-                      math.sin(heading), r, tol) < 0:
-        return FREE, 0.0, -1, 0, tol, r, heading
     # 3. cuts, in the reference's order: + crossings, - crossings, vertex directions
     n_p = 0
     n_m = 0
     n_v = 0
     off = heading - _PI
     lim = 1.0 + tol / r
+    # |bl| > blim puts |bl / r| above lim even after rounding (the margin is 1e-12, the
+    # roundings a few ulp): an edge whose line misses the circle is known before the division
+    blim = lim * r * (1.0 + 1e-12)
     r2 = (r + tol) * (r + tol)
     # a zone whose bounding circle lies outside the circle of radius r + M, or inside r - M,
     # has no edge crossing the circle (and, outside, no vertex in the disk): M exceeds the
@@ -476,6 +503,8 @@ def _decide(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, 
                     n_v += 1
                 if inner:
                     continue
+            if abs(bl[i]) > blim:
+                continue
             s = bl[i] / r
             if not abs(s) <= lim:
                 continue
@@ -485,15 +514,25 @@ def _decide(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, 
             tc = ny * rx - nx * ry
             tp = tc + w
             tn = tc - w
-            if tp < -tol:                               # tn <= tp: neither is on the edge
-                continue
             ex = edges[i, 4] - edges[i, 2]
             ey = edges[i, 5] - edges[i, 3]
-            if tn > 1.0000001 * (abs(ex) + abs(ey)) + tol:     # > L + tol (L <= |ex| + |ey|)
+            # neither crossing on the edge: both before it (tn <= tp < -tol) or both beyond it
+            # (tp >= tn > L + tol, L <= |ex| + |ey|); one branch for the two (unpredictable)
+            if (tp < -tol) | (tn > 1.0000001 * (abs(ex) + abs(ey)) + tol):
                 continue
-            L = math.hypot(ex, ey)
-            okp = tp >= -tol and tp <= L + tol
-            okn = tn >= -tol and tn <= L + tol
+            # L + tol bracketed without the call to hypot: sqrt of the rounded squares is
+            # within 2 ulp of the true length (no under- or overflow in the range tested) and
+            # hypot within 1 ulp of it, so llo <= fl(L + tol) <= lhi (rounding is monotone);
+            # a bound that falls between them is decided by hypot, as before
+            S = math.sqrt(ex * ex + ey * ey)
+            llo = S * (1.0 - 4e-15) + tol
+            lhi = S * (1.0 + 4e-15) + tol
+            if 1e-140 < S < 1e140 and (tp <= llo or tp > lhi) and (tn <= llo or tn > lhi):
+                lim_t = llo
+            else:
+                lim_t = math.hypot(ex, ey) + tol
+            okp = tp >= -tol and tp <= lim_t
+            okn = tn >= -tol and tn <= lim_t
             if okp or okn:
                 ac = math.acos(min(max(s, -1.0), 1.0))
                 beta = math.atan2(ny, nx)
@@ -528,6 +567,10 @@ def _decide(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, 
     holder = -1
     if path:
         for k in range(nk):
+            # c outside the zone's bounding circle is not deeper than tol inside it (the
+            # premise of _may_block, at the segment's start): no need to scan the edges
+            if circ[k, 0] * circ[k, 0] + circ[k, 1] * circ[k, 1] > circ[k, 2] * circ[k, 2]:
+                continue
             e0 = int(table[k, 0])
             held = True
             for i in range(e0, e0 + int(table[k, 1])):
@@ -546,7 +589,7 @@ def _decide(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, 
         best = _avoid(path, edges, table, near, circ, bl, phis, dist, order, heap, st, ok, ux, uy,
                       first, n_cand, heading, r, tol, atol, has_goal)
     if best >= 0:
-        return AVOID, phis[best], -1, n, tol, r, heading
+        return AVOID, phis[best], -1, n, tol, r, heading, ux[best], uy[best]
     # 5. fallback: group zones under the cap, ascending cohesion, ties lower index
     nc = 0
     for k in range(nk):
@@ -578,8 +621,8 @@ def _decide(head, table, edges, cuts, phis, dist, ux, uy, bl, key, order, heap, 
             best = _fallback(path, edges, table, near, circ, bl, phis, dist, order, ok, ux,
                              uy, first, n_cand, heading, r, tol, atol, m, heap, boff)
             if best >= 0:
-                return FALLBACK, phis[best], m, n, tol, r, heading
-    return INFEASIBLE, math.nan, -1, n, tol, r, heading
+                return FALLBACK, phis[best], m, n, tol, r, heading, ux[best], uy[best]
+    return INFEASIBLE, math.nan, -1, n, tol, r, heading, math.nan, math.nan
 
 
 # -- views without reference counts -----------------------------------------------------------
@@ -684,17 +727,21 @@ def _views(rec, o):
 
 
 @njit(**_JIT)
-def _finish(head, table, mode, phi, row, r, heading):
-    """``(phi, zone index, target x, target y, objective)`` of a core answer (``r`` and
-    ``heading`` as the core computed them)."""
+def _finish(head, table, mode, phi, row, r, heading, cu, su):
+    """``(phi, zone index, target x, target y, objective)`` of a core answer (``r``,
+    ``heading`` and the direction ``(cu, su)`` of ``heading + phi``, nan when not known, as the
+    core computed them)."""
     if mode == INFEASIBLE:
         return math.nan, -1, math.nan, math.nan, math.nan
-    if phi <= -_PI:
-        phi = _PI
+    if phi <= -_PI or math.isnan(cu):            # phi -pi is reported as pi: its own direction
+        if phi <= -_PI:
+            phi = _PI
+        a = heading + phi
+        cu = math.cos(a)
+        su = math.sin(a)
     zone = int(table[row, 3]) if row >= 0 else -1
-    a = heading + phi
-    tx = head[0] + r * math.cos(a)
-    ty = head[1] + r * math.sin(a)
+    tx = head[0] + r * cu
+    ty = head[1] + r * su
     return phi, zone, tx, ty, math.hypot(tx - head[4], ty - head[5])
 
 
@@ -708,10 +755,10 @@ def _solve_core(rec, o, cuts, buf):
     head, table, edges = _views(rec, o)
     (_, phis, dist, ux, uy, bl, key, order, heap, first, ok, near, cand, st, circ, boff,
      bcur) = _carve(buf, table.shape[0], edges.shape[0])
-    mode, phi, row, n, tol, r, heading = _decide(head, table, edges, cuts, phis, dist, ux, uy,
-                                                 bl, key, order, heap, first, ok, near, cand,
-                                                 st, circ, boff, bcur)
-    phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row, r, heading)
+    mode, phi, row, n, tol, r, heading, cu, su = _decide(head, table, edges, cuts, phis, dist,
+                                                         ux, uy, bl, key, order, heap, first, ok,
+                                                         near, cand, st, circ, boff, bcur)
+    phi, zone, tx, ty, obj = _finish(head, table, mode, phi, row, r, heading, cu, su)
     return mode, phi, zone, n, tx, ty, obj, tol
 
 
