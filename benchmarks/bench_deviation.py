@@ -21,8 +21,9 @@ both modes), the realistic mix of issue 15. Rows (us per solve: median and p90):
 * ``batched-Nt``: :meth:`~comet_opt.solvers.batched.FlatBatch.from_arrays` then
   :func:`~comet_opt.solvers.batched.solve_flat` with N threads, end to end from arrays
   (vectorised packing included); ``batched-objects-Nt`` the same from fresh
-  :class:`DeviationProblem` objects (:func:`~comet_opt.solvers.batched.pack_flat`: each
-  problem's record built in the timing, in Python); ``batched-kernel-Nt`` the kernel alone on
+  :class:`DeviationProblem` objects (:func:`~comet_opt.solvers.batched.pack_flat`: their
+  fields and zones gathered in the timing, one pass in Python over the zones);
+  ``batched-kernel-Nt`` the kernel alone on
   a packed batch. Problems per second; ``vs scalar`` against ``exact`` in a loop (one core).
 
 The exact, exact-kernel, exact-cold, exact-numpy and daqp-qp rows are timed in turns (each

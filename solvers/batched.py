@@ -10,11 +10,11 @@ Two layouts:
 * :class:`FlatBatch` (the CPU path): every problem's record
   (:func:`comet_opt.solvers.exact.record`: header, zone rows, edge rows) concatenated, no
   padding, so a 1-zone problem costs what it costs beside a 50-zone one. :func:`pack_flat`
-  gathers the records (built once per problem and cached; the zones' edge rows once per zone)
-  with one concatenation, and :func:`solve_flat` solves them in parallel with the compiled
-  kernel (``prange``; ``threads`` sets how many), or with the numpy reference in a loop when
-  numba is missing. :meth:`FlatBatch.from_arrays` builds a batch from arrays without any
-  Python object per problem.
+  concatenates the records of problems solved before, or gathers the fields and zones of
+  new ones in one pass over the batch (no record built per problem), and :func:`solve_flat`
+  solves them in parallel with the compiled kernel (``prange``; ``threads`` sets how many),
+  or with the numpy reference in a loop when numba is missing. :meth:`FlatBatch.from_arrays`
+  builds a batch from arrays without any Python object per problem.
 * :class:`PackedBatch` (padded, for the torch solver on a GPU): ``Z`` zone slots of ``E``
   edges per problem (shorter zones repeat their last half-space, which changes nothing;
   missing zones are masked). :func:`pack_buckets` groups problems by size first, so each
@@ -41,7 +41,7 @@ import numpy as np
 
 from comet_opt.core.problem import DeviationProblem, DeviationResult
 
-from .exact import RECORD_EDGE, RECORD_HEAD, RECORD_ZONE, record, solve_reference
+from .exact import RECORD_EDGE, RECORD_HEAD, RECORD_ZONE, solve_reference
 
 __all__ = ["MODE_NAMES", "FlatBatch", "PackedBatch", "BatchResult", "pack_flat", "solve_flat",
            "pack_batch", "pack_buckets", "solve_batch", "solve_many", "solve"]
@@ -77,7 +77,7 @@ class FlatBatch:
     @classmethod
     def from_arrays(cls, position, velocity, goal, horizon, zone_counts, edge_counts,
                     normals, starts, ends, cohesion=None, path=False,
-                    fallback_max_cohesion=math.inf) -> FlatBatch:
+                    fallback_max_cohesion=math.inf, zone_index=None) -> FlatBatch:
         """A batch straight from arrays (no :class:`DeviationProblem` objects).
 
         Parameters
@@ -104,6 +104,10 @@ class FlatBatch:
             Constraint mode per problem (True: ``path``).
         fallback_max_cohesion : float or array_like (B,)
             Cap on the cohesion of fallback candidates.
+        zone_index : array_like (K,) int, optional
+            Each zone's index in its problem, as a fallback answer reports it (default: its
+            position among the problem's zones; :func:`pack_flat` passes the index in
+            ``problem.zones``, which counts the zones without interior too).
         """
         c = np.asarray(position, float).reshape(-1, 2)
         B = c.shape[0]
@@ -147,16 +151,24 @@ class FlatBatch:
         if coh.size != K:
             raise ValueError(f"cohesion: expected {K} numbers (one per zone)")
         coh = np.ascontiguousarray(coh.reshape(K))
+        if zone_index is None:
+            zidx = np.arange(K) - zfirst[zone_of]
+        else:
+            zidx = np.asarray(zone_index, np.int64).reshape(-1)
+            if zidx.size != K:
+                raise ValueError(f"zone_index: expected {K} integers (one per zone)")
+        zidx = np.ascontiguousarray(zidx, np.int64)
         if _has_kernel():                      # compiled, one pass straight into buf
             from .exact_numba import pack_arrays
 
-            pack_arrays(head, zfirst, ecum, coh, eprob, normals, starts, ends, offsets, buf)
+            pack_arrays(head, zfirst, ecum, coh, zidx, eprob, normals, starts, ends, offsets,
+                        buf)
             return cls(buf, offsets)
         rows = np.empty((K, RECORD_ZONE))
         rows[:, 0] = efirst_z - eprob[zone_of]
         rows[:, 1] = ne
         rows[:, 2] = coh
-        rows[:, 3] = np.arange(K) - zfirst[zone_of]
+        rows[:, 3] = zidx
         edges = np.empty((E, RECORD_EDGE))
         edges[:, 0:2] = normals
         edges[:, 2:4] = starts
@@ -175,14 +187,60 @@ class FlatBatch:
 
 
 def pack_flat(problems: Sequence[DeviationProblem]) -> FlatBatch:
-    """Concatenate the problems' records (any constraint modes, any sizes, no padding)."""
+    """The problems' records concatenated (any constraint modes, any sizes, no padding).
+
+    Problems solved before carry their record (:func:`comet_opt.solvers.exact.record`), and
+    a batch of them is one concatenation. Otherwise their fields and zones are gathered in
+    one pass, with one concatenation per kind of array over the whole batch, and packed by
+    :meth:`FlatBatch.from_arrays`: the same records, bit for bit, without building one per
+    problem (a dozen small numpy calls each).
+    """
     recs = [p.__dict__.get("_record") for p in problems]
-    recs = [record(p) if r is None else r for p, r in zip(problems, recs, strict=True)]
+    if not recs or any(r is None for r in recs):
+        return _gather(problems)
     sizes = np.fromiter((r.shape[0] for r in recs), np.int64, len(recs))
     offsets = np.zeros(len(recs) + 1, np.int64)
     np.cumsum(sizes, out=offsets[1:])
-    buf = np.concatenate(recs) if recs else np.zeros(0)
-    return FlatBatch(buf, offsets)
+    return FlatBatch(np.concatenate(recs), offsets)
+
+
+def _gather(problems: Sequence[DeviationProblem]) -> FlatBatch:
+    """:func:`pack_flat` from the problems' fields: the zones with interior in order, each
+    with its index in ``problem.zones`` (as :func:`~comet_opt.solvers.exact.record`). Few
+    Python objects per zone (no tuples): a batch of 50,000 zones otherwise spent most of its
+    time in the garbage collector's passes over them."""
+    B = len(problems)
+    if B == 0:
+        return FlatBatch(np.zeros(0), np.zeros(1, np.int64))
+    counts = np.fromiter((len(p.zones) for p in problems), np.int64, B)
+    zones = [z for p in problems for z in p.zones]
+    m = np.fromiter((z.A.shape[0] for z in zones), np.int64, len(zones))
+    owner = np.repeat(np.arange(B), counts)                  # problem of each zone
+    index = np.arange(len(zones)) - (np.cumsum(counts) - counts)[owner]
+    keep = m >= 3                                            # zones with interior
+    if not keep.all():
+        zones = [z for z, k in zip(zones, keep.tolist(), strict=True) if k]
+        m, owner, index = m[keep], owner[keep], index[keep]
+    if zones:
+        A = np.concatenate([z.A for z in zones])
+        V = np.concatenate([z.vertices for z in zones])
+        nxt = np.arange(1, A.shape[0] + 1)                  # W_i = V_{i+1} within a zone
+        last = np.cumsum(m)
+        nxt[last - 1] = last - m
+        W = V[nxt]
+    else:
+        A = V = W = np.zeros((0, 2))
+    nan = math.nan
+    return FlatBatch.from_arrays(
+        np.concatenate([p.position for p in problems]),
+        np.concatenate([p.velocity for p in problems]),
+        np.concatenate([p.goal for p in problems]),
+        np.fromiter((p.horizon for p in problems), float, B),
+        np.bincount(owner, minlength=B), m, A, V, W,
+        np.fromiter((nan if z.cohesion is None else z.cohesion for z in zones), float,
+                    len(zones)),
+        np.fromiter((p.constraint == "path" for p in problems), bool, B),
+        np.fromiter((p.fallback_max_cohesion for p in problems), float, B), index)
 
 
 def _has_kernel() -> bool:

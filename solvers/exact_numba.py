@@ -861,9 +861,11 @@ def pack_records(head, zone_ptr, rows, edge_ptr, edges, offsets, buf):
 
 
 @njit(**_JIT)
-def pack_arrays(head, zfirst, ecum, cohesion, eprob, normals, starts, ends, offsets, buf):
+def pack_arrays(head, zfirst, ecum, cohesion, zindex, eprob, normals, starts, ends, offsets,
+                buf):
     """Write records into ``buf`` (at ``offsets``) straight from per-problem ``head`` rows
-    ``(B, 11)``, per-zone first edges ``ecum`` and ``cohesion`` and per-edge ``normals``,
+    ``(B, 11)``, per-zone first edges ``ecum``, ``cohesion`` and index in the problem
+    ``zindex``, and per-edge ``normals``,
     ``starts`` and ``ends`` ``(E, 2)``, problem ``b`` owning zones ``zfirst[b]:zfirst[b + 1]``
     and edges ``eprob[b]:eprob[b + 1]`` (:meth:`comet_opt.solvers.batched.FlatBatch.from_arrays`:
     the same records as :func:`pack_records`, in one pass without the intermediate rows)."""
@@ -877,7 +879,7 @@ def pack_arrays(head, zfirst, ecum, cohesion, eprob, normals, starts, ends, offs
             buf[o] = ecum[k] - eprob[b]
             buf[o + 1] = ecum[k + 1] - ecum[k]
             buf[o + 2] = cohesion[k]
-            buf[o + 3] = k - z0
+            buf[o + 3] = zindex[k]
             o += 4
         for i in range(eprob[b], eprob[b + 1]):
             buf[o] = normals[i, 0]
@@ -959,7 +961,8 @@ def warm_up(batched: bool = False) -> float:
     pack_records(np.array([rec[:11]]), np.array([0, 1]), np.array([rec[11:15]]),
                  np.array([0, 4]), edges, np.array([0, rec.size]), packed)
     pack_arrays(np.array([rec[:11]]), np.array([0, 1]), np.array([0, 4]),
-                np.array([1.0]), np.array([0, 4]), np.ascontiguousarray(edges[:, 0:2]),
+                np.array([1.0]), np.array([0], np.int64), np.array([0, 4]),
+                np.ascontiguousarray(edges[:, 0:2]),
                 np.ascontiguousarray(edges[:, 2:4]), np.ascontiguousarray(edges[:, 4:6]),
                 np.array([0, rec.size]), packed)
     return time.perf_counter() - t0

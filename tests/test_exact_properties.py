@@ -22,7 +22,7 @@ from comet_opt.solvers.batched import (
     pack_flat,
     solve_batch,
 )
-from comet_opt.solvers.exact import solve, solve_reference, verify
+from comet_opt.solvers.exact import record, solve, solve_reference, verify
 
 SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -141,9 +141,47 @@ def test_flat_batch_from_arrays_is_the_packed_batch(monkeypatch, compiled):
         np.concatenate([np.roll(z.vertices, -1, axis=0) for z in zones]),
         [np.nan if z.cohesion is None else z.cohesion for z in zones],
         [p.constraint == "path" for p in probs], [p.fallback_max_cohesion for p in probs])
-    ref = pack_flat(probs)
-    np.testing.assert_array_equal(flat.offsets, ref.offsets)
-    np.testing.assert_array_equal(flat.buf, ref.buf)
+    recs = [record(p) for p in probs]
+    np.testing.assert_array_equal(flat.offsets, np.cumsum([0] + [r.size for r in recs]))
+    np.testing.assert_array_equal(flat.buf, np.concatenate(recs))
+
+
+def _fresh(p: DeviationProblem) -> DeviationProblem:
+    """The same problem as a new object (no record cached on it)."""
+    return DeviationProblem(p.position, p.velocity, p.goal, p.horizon, p.zones, p.constraint,
+                            p.fallback_max_cohesion)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled-pack", "numpy-scatter"])
+def test_packing_problem_objects_gives_their_records_bit_for_bit(monkeypatch, compiled):
+    """pack_flat gathers new problems without building a record each: the batch is their
+    records concatenated, bit for bit, with zones without interior in between (the zone
+    index counts them), problems without zones, and some records already cached."""
+    if compiled and not batched._has_kernel():
+        pytest.skip("numba not installed (extra [fast])")
+    monkeypatch.setattr(batched, "_has_kernel", lambda: compiled)
+    rng = np.random.default_rng(8)
+    probs = [random_problem(rng) for _ in range(80)]
+    for _ in range(10):
+        zs = [Zone([[1.0, 0.0]]), Zone([[1.0, 0.0], [2.0, 1.0]]),
+              Zone(rng.normal(size=(5, 2)) + [2.0, 0.0], float(rng.uniform(0, 5))),
+              Zone(rng.normal(size=(6, 2)) + [1.0, 1.0])]
+        order = rng.permutation(len(zs))
+        probs.append(DeviationProblem([0.0, 0.0], [1.0, 0.0], [5.0, 0.0], 2.0,
+                                      tuple(zs[i] for i in order), "path", 2.5))
+    probs.append(DeviationProblem([0.0, 0.0], [1.0, 0.0], [5.0, 0.0], 2.0, ()))
+    ref = np.concatenate([record(_fresh(p)) for p in probs])
+    new = [_fresh(p) for p in probs]
+    flat = pack_flat(new)
+    assert all("_record" not in p.__dict__ for p in new)        # none built on the way
+    np.testing.assert_array_equal(flat.buf, ref)
+    some = [_fresh(p) for p in probs]
+    for p in some[::3]:
+        record(p)
+    mixed = pack_flat(some)
+    np.testing.assert_array_equal(mixed.buf, ref)
+    np.testing.assert_array_equal(mixed.offsets, flat.offsets)
+    assert pack_flat([]).size == 0
 
 
 def test_flat_batch_from_arrays_names_a_wrong_sized_field():
@@ -154,6 +192,8 @@ def test_flat_batch_from_arrays_names_a_wrong_sized_field():
         FlatBatch.from_arrays(**{**args, "starts": np.ones((4, 2))})
     with pytest.raises(ValueError, match="cohesion"):
         FlatBatch.from_arrays(**args, cohesion=[1.0, 2.0])
+    with pytest.raises(ValueError, match="zone_index"):
+        FlatBatch.from_arrays(**args, zone_index=[0, 1])
 
 
 def test_buckets_pad_each_size_class_to_its_own_largest():
