@@ -33,7 +33,9 @@ shared machine hit all of them alike.
 ``--agreement N`` solves N random problems (crowds, random polygons, far coordinates, both
 modes) with the kernel, the batched path and the numpy reference and counts disagreements
 (modes, zones, angles beyond 1e-12). ``--prop1 N`` times ``comet-opt prop1 --random N`` and
-extrapolates to a million scenes. The ``targets`` of issue 15 are printed with their values.
+extrapolates to a million scenes. The ``targets`` of issue 15 are printed with their values
+(on ``exact``; the ``exact_kernel_*`` lines put the same bounds on the entry point alone,
+which returns a plain tuple as ``daqp.solve`` does: the Python result is the difference).
 
     python benchmarks/bench_deviation.py [--json] [--out FILE.json] [--problems N]
         [--repeats N] [--batch N] [--threads N] [--agreement N] [--prop1 N]
@@ -269,7 +271,7 @@ def main(argv=None) -> int:
     rows, pool = [], {name: [] for name in ("exact", "exact-kernel", "exact-cold", "exact-numpy",
                                             "daqp-qp")}
     by_zones: dict[int, list] = {n: [] for n in ZONES}
-    scalar_mean, exact_ts = {}, {}
+    scalar_mean, exact_ts, kernel_ts = {}, {}, {}
     for constraint in ("endpoint", "path"):
         for nz in ZONES:
             probs = [crowd_problem(rng, nz, constraint) for _ in range(args.problems)]
@@ -295,6 +297,7 @@ def main(argv=None) -> int:
                              **stats(ts), "blocked_share": share})
             scalar_mean[(constraint, nz)] = float(np.mean(timed["exact"]))
             exact_ts[(constraint, nz)] = timed["exact"]
+            kernel_ts[(constraint, nz)] = timed["exact-kernel"]
     mix = {name: np.concatenate(ts) for name, ts in pool.items()}
     for name, ts in mix.items():
         rows.append({"zones": "1-50", "constraint": "both", "solver": name, **stats(ts),
@@ -341,12 +344,21 @@ def main(argv=None) -> int:
                     if r["zones"] == nz and r["solver"] == f"batched-{th}t")
 
     ten = np.concatenate([exact_ts[(c, 10)] for c in ("endpoint", "path")])
+    ten_kernel = np.concatenate([kernel_ts[(c, 10)] for c in ("endpoint", "path")])
     med_mix = float(np.median(mix["exact"]))
     med_daqp = float(np.median(mix["daqp-qp"]))
+    # the issue's targets on exact.solve (the DeviationResult with its certificate), and the
+    # same bounds on the compiled entry point alone, which returns a plain tuple as
+    # daqp.solve does (informative: the Python result is the difference)
     targets = {
         "exact_over_daqp_mix": {"value": round(med_mix / med_daqp, 3), "target": "<= 0.5"},
         "exact_median_10_zones_us": {"value": round(float(np.median(ten)), 2),
                                      "target": "<= 5"},
+        "exact_kernel_over_daqp_mix": {
+            "value": round(float(np.median(mix["exact-kernel"])) / med_daqp, 3),
+            "target": "<= 0.5"},
+        "exact_kernel_median_10_zones_us": {"value": round(float(np.median(ten_kernel)), 2),
+                                            "target": "<= 5"},
         "batched_1t_over_scalar_mix": {"value": round(mix_e2e_1 / mix_scalar, 1),
                                        "target": ">= 20"},
         "batched_1t_over_numpy_scalar_mix": {"value": round(mix_e2e_1 / mix_numpy, 1),
