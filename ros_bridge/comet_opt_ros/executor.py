@@ -86,6 +86,10 @@ class GroupExecutor(Executor):
     def spin_once(self, timeout_sec: float | None = None) -> None:
         self._spin_once_impl(timeout_sec)
 
+    def spin_once_until_future_complete(self, future, timeout_sec: float | None = None) -> None:
+        future.add_done_callback(lambda _f: self.wake())
+        self._spin_once_impl(timeout_sec, future.done)
+
     def drop_queued(self) -> None:
         """Discard the offloaded callbacks not started yet; a running one is not waited for."""
         for worker in self._workers.values():

@@ -75,3 +75,24 @@ def test_an_offloaded_callbacks_exception_is_raised_by_the_next_spin(ctx):
         executor.shutdown(timeout_sec=1.0)
         executor.drop_queued()
         node.destroy_node()
+
+
+def test_spin_until_future_complete_returns_when_the_future_is_done(ctx):
+    """rclpy's helpers work on it: a future completed by an offloaded timer."""
+    import rclpy
+    from rclpy.task import Future
+
+    node = rclpy.create_node("executor_future", context=ctx)
+    group = MutuallyExclusiveCallbackGroup()
+    future = Future()
+    node.create_timer(0.05, lambda: None if future.done() else future.set_result(7),
+                      callback_group=group)
+    executor = GroupExecutor({"planning": group}, context=ctx)
+    executor.add_node(node)
+    try:
+        executor.spin_until_future_complete(future, timeout_sec=5.0)
+        assert future.done() and future.result() == 7
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        executor.drop_queued()
+        node.destroy_node()
