@@ -286,6 +286,43 @@ def test_navigation_function_leads_round_a_standing_group():
     assert front > 16.2 + 0.3                       # the way round, not the straight line
 
 
+def test_navigation_grid_blocks_the_cells_the_whole_grid_test_blocks(monkeypatch):
+    """Each disc is tested on its bounding box only: the blocked cells are those of the same
+    test over the whole grid, bit for bit (discs on cell centres and edges, tiny and wide
+    ones, far from the origin, at the grid's border)."""
+    from comet_opt.planners import navigation as nav
+
+    seen = {}
+    real = nav.grid_distances
+
+    def capture(blocked, source, resolution):
+        seen["blocked"] = blocked.copy()
+        return real(blocked, source, resolution)
+
+    monkeypatch.setattr(nav, "grid_distances", capture)
+    rng = np.random.default_rng(5)
+    for trial in range(150):
+        off = rng.choice([0.0, 1e3, 1e5]) * rng.uniform(-1, 1, 2)
+        k = int(rng.integers(1, 40))
+        C = rng.uniform(-10, 10, (k, 2)) + off
+        if trial % 5 == 0:
+            C = np.round(C / 0.05) * 0.05
+        R = rng.choice([0.02, float(rng.uniform(0.3, 1.2)), float(rng.uniform(2, 6))], k)
+        goal, robot = rng.uniform(-30, 30, 2) + off, rng.uniform(-5, 5, 2) + off
+        res = float(rng.choice([0.05, 0.1, 0.25]))
+        nav.navigation_function(goal, robot, C, R, np.zeros((0, 2, 2)), 0.3, res)
+        lo = np.vstack([goal, robot, C]).min(axis=0) - 3.0
+        hi = np.vstack([goal, robot, C]).max(axis=0) + 3.0
+        gx = lo[0] + res * np.arange(int(math.ceil((hi[0] - lo[0]) / res)) + 1)
+        gy = lo[1] + res * np.arange(int(math.ceil((hi[1] - lo[1]) / res)) + 1)
+        GX, GY = np.meshgrid(gx, gy, indexing="ij")
+        whole = np.zeros(GX.shape, bool)
+        for (cx, cy), r in zip(C, R, strict=True):
+            whole |= (GX - cx) ** 2 + (GY - cy) ** 2 < r * r
+        whole[int(round((goal[0] - lo[0]) / res)), int(round((goal[1] - lo[1]) / res))] = False
+        np.testing.assert_array_equal(seen["blocked"], whole)
+
+
 # -- closed loop, judged from the trajectory -------------------------------------------------
 
 @pytest.mark.parametrize("speed, dy", [(1.3, 0.0), (1.0, 0.1), (0.6, -0.1)])

@@ -121,7 +121,14 @@ def navigation_function(goal: np.ndarray, robot: np.ndarray, centres: np.ndarray
     GX, GY = np.meshgrid(gx, gy, indexing="ij")
     blocked = np.zeros((H, W), bool)
     for (cx, cy), r in zip(C, R, strict=True):
-        blocked |= (GX - cx) ** 2 + (GY - cy) ** 2 < r * r
+        # only the cells of the disc's bounding box can be inside it: the box is taken a cell
+        # wider on each side than the rounding of the grid coordinates could need, and the
+        # same test on the same coordinates gives the same cells as over the whole grid
+        i0, i1 = _span(cx, r, lo[0], resolution, H)
+        j0, j1 = _span(cy, r, lo[1], resolution, W)
+        if i0 < i1 and j0 < j1:
+            blocked[i0:i1, j0:j1] |= (gx[i0:i1, None] - cx) ** 2 + \
+                (gy[None, j0:j1] - cy) ** 2 < r * r
     for (ax, ay), (bx, by) in np.asarray(walls, float).reshape(-1, 2, 2):
         ux, uy = bx - ax, by - ay
         t = np.clip(((GX - ax) * ux + (GY - ay) * uy) / max(ux * ux + uy * uy, 1e-12), 0, 1)
@@ -136,6 +143,15 @@ def navigation_function(goal: np.ndarray, robot: np.ndarray, centres: np.ndarray
         d_near, (ni, nj) = distance_transform_edt(bad, return_indices=True)
         dist = np.where(bad, dist[ni, nj] + resolution * d_near, dist)
     return NavigationFunction(goal, np.array([lo[0], lo[1]]), resolution, dist)
+
+
+def _span(c: float, r: float, lo: float, resolution: float, n: int) -> tuple[int, int]:
+    """Grid indices ``[i0, i1)`` (of ``n``) holding every cell centre within ``r`` of ``c``
+    along one axis, with a cell to spare on each side (whole grid when ``r`` is not finite)."""
+    if not math.isfinite(r):
+        return 0, n
+    return (max(int(math.floor((c - r - lo) / resolution)) - 1, 0),
+            min(int(math.ceil((c + r - lo) / resolution)) + 2, n))
 
 
 def grid_distances(blocked: np.ndarray, source: tuple[int, int], resolution: float
