@@ -141,9 +141,10 @@ class CometPlannerNode(Node):
     Callbacks run in three groups of their own (plus rclpy's default group, which holds the
     ``/clock`` subscription of ``use_sim_time``): ``safety_group`` (odometry, goal, e-stop, the
     command tick, the watchdog check), ``perception_group`` (people) and ``planning_group``
-    (the planner step). :func:`main` spins them on a multi-threaded executor; a single-threaded
-    executor also works (the tests spin the node in-process beside fake robots), only without
-    the preemption.
+    (the planner step). :func:`main` spins them on
+    :class:`~comet_opt_ros.executor.GroupExecutor` (safety inline, perception and planning on
+    worker threads); a single-threaded executor also works (the tests spin the node in-process
+    beside fake robots), only without the preemption.
     """
 
     def __init__(self, *, context: Context | None = None,
@@ -594,8 +595,10 @@ class CometPlannerNode(Node):
 def run(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM (see :func:`main`); returns the exit status.
 
-    SIGINT and SIGTERM end the spin loop at once (the callbacks run on worker threads; the main
-    thread only waits, so it always sees the signal); the node then publishes a zero command
+    SIGINT and SIGTERM end the spin loop at once (the main thread runs only the short safety
+    callbacks and waits at most 50 ms at a time, planning and perception run on worker
+    threads, so it sees the signal within a callback and 50 ms); the node then publishes a
+    zero command
     and confirms it (:meth:`CometPlannerNode.stop_robot`, at most :data:`STOP_CONFIRM` s)
     before the context shuts down (rclpy's own handlers would shut the context first).
     Queued callbacks are dropped and a running one is not waited for: none of them can publish
