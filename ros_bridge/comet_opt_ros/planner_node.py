@@ -598,9 +598,9 @@ def run(args: list[str] | None = None) -> int:
     SIGINT and SIGTERM end the spin loop at once (the main thread runs only the short safety
     callbacks and waits at most 50 ms at a time, planning and perception run on worker
     threads, so it sees the signal within a callback and 50 ms); the node then publishes a
-    zero command
-    and confirms it (:meth:`CometPlannerNode.stop_robot`, at most :data:`STOP_CONFIRM` s)
-    before the context shuts down (rclpy's own handlers would shut the context first).
+    zero command and confirms it (:meth:`CometPlannerNode.stop_robot`, at most
+    :data:`STOP_CONFIRM` s) before the context shuts down (rclpy's own handlers would shut the
+    context first).
     Queued callbacks are dropped and a running one is not waited for: none of them can publish
     a command any more (the node is closed).
     """
