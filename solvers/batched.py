@@ -41,7 +41,7 @@ import numpy as np
 
 from comet_opt.core.problem import DeviationProblem, DeviationResult
 
-from .exact import RECORD_EDGE, RECORD_HEAD, RECORD_ZONE, solve_reference
+from .exact import RECORD_EDGE, RECORD_HEAD, RECORD_ZONE, edge_ends, solve_reference
 
 __all__ = ["MODE_NAMES", "FlatBatch", "PackedBatch", "BatchResult", "pack_flat", "solve_flat",
            "pack_batch", "pack_buckets", "solve_batch", "solve_many", "solve"]
@@ -224,10 +224,7 @@ def _gather(problems: Sequence[DeviationProblem]) -> FlatBatch:
     if zones:
         A = np.concatenate([z.A for z in zones])
         V = np.concatenate([z.vertices for z in zones])
-        nxt = np.arange(1, A.shape[0] + 1)                  # W_i = V_{i+1} within a zone
-        last = np.cumsum(m)
-        nxt[last - 1] = last - m
-        W = V[nxt]
+        W = edge_ends(V, m)
     else:
         A = V = W = np.zeros((0, 2))
     nan = math.nan

@@ -34,7 +34,7 @@ from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemErr
 
 __all__ = ["solve", "solve_reference", "warm_up", "Certificate", "Verification", "verify",
            "blocked_mask", "inside_mask", "cut_angles", "merge_cuts", "PackedZones", "record",
-           "RECORD_HEAD", "RECORD_ZONE", "RECORD_EDGE"]
+           "edge_ends", "RECORD_HEAD", "RECORD_ZONE", "RECORD_EDGE"]
 
 _TWO_PI = 2.0 * math.pi
 _PHI0 = np.zeros(1)
@@ -78,14 +78,19 @@ def record(problem: DeviationProblem) -> np.ndarray:
             V = np.concatenate([z.vertices for _, z in live])
         edges[:, 0:2] = A
         edges[:, 2:4] = V
-        nxt = np.arange(1, n + 1)                           # W_i = V_{i+1} within a zone
-        first = np.asarray(rows[0::RECORD_ZONE], dtype=np.intp)
-        cnt = np.asarray(rows[1::RECORD_ZONE], dtype=np.intp)
-        nxt[first + cnt - 1] = first
-        edges[:, 4:6] = V[nxt]
+        edges[:, 4:6] = edge_ends(V, np.asarray(rows[1::RECORD_ZONE], dtype=np.intp))
     rec.setflags(write=False)
     problem.__dict__["_record"] = rec                       # frozen dataclass: cache by hand
     return rec
+
+
+def edge_ends(V: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Each edge's end vertex ``W_i = V_{i+1}``, round each zone: ``V`` the start vertices of
+    consecutive zones of ``counts`` edges each (the record's edge rows; ``batched.pack_flat``)."""
+    nxt = np.arange(1, V.shape[0] + 1)
+    last = np.cumsum(counts)
+    nxt[last - 1] = last - counts
+    return V[nxt]
 
 
 @dataclass(frozen=True)

@@ -267,6 +267,16 @@ def _nth(q, order, heap, st, dist):
 
 
 @njit(inline="always", **_JIT)
+def _direction(t, heading, phis, ux, uy):
+    """The direction of candidate ``t`` into ``ux[t], uy[t]``, computed on first use (nan:
+    not yet); inlined, so no call passes the arrays."""
+    if math.isnan(ux[t]):
+        a = heading + phis[t]
+        ux[t] = math.cos(a)
+        uy[t] = math.sin(a)
+
+
+@njit(inline="always", **_JIT)
 def _ties(ok, phis, dist, n_cand, best, atol):
     """SPEC §6 ties among the admissible candidates within ``atol`` of the nearest (as
     exact._pick): the smaller ``|phi|`` (within ``atol``), then ``phi > 0``, then the nearest
@@ -311,8 +321,8 @@ def _avoid(path, edges, table, near, circ, bl, phis, dist, order, heap, st, ok, 
     popped = st[0]
     left = st[1]
     while True:
-        # the q-th nearest candidate and its direction (:func:`_nth` written out: a
-        # call passing arrays costs reference counts, atomic operations, per candidate)
+        # the q-th nearest candidate (:func:`_nth` written out, its counters in registers:
+        # a call passing arrays costs reference counts, atomic operations, per candidate)
         while popped <= q and left > 0:
             order[popped] = heap[0]
             popped += 1
@@ -327,10 +337,7 @@ def _avoid(path, edges, table, near, circ, bl, phis, dist, order, heap, st, ok, 
             break
         if t == 0 or (t == 1 and not has_goal):
             continue
-        if math.isnan(ux[t]):
-            a = heading + phis[t]
-            ux[t] = math.cos(a)
-            uy[t] = math.sin(a)
+        _direction(t, heading, phis, ux, uy)
         hi = _wrap(phis[t] - phi_g) > 0.0
         k = _first_blocker(path, edges, table, near, circ, -1, hint_hi if hi else hint_lo, bl,
                            ux[t], uy[t], r, tol)
@@ -380,10 +387,7 @@ def _fallback(path, edges, table, near, circ, bl, phis, dist, order, ok, ux, uy,
             j += 1
         if dist[t] > best + atol:
             break
-        if math.isnan(ux[t]):
-            a = heading + phis[t]
-            ux[t] = math.cos(a)
-            uy[t] = math.sin(a)
+        _direction(t, heading, phis, ux, uy)
         if not _inside(edges, e0, e1, bl, ux[t], uy[t], r, tol):
             continue
         k = _first_blocker(path, edges, table, near, circ, m, hint, bl, ux[t], uy[t], r, tol)
