@@ -32,9 +32,9 @@ import shapely
 from comet_opt.core.params import real_number
 from comet_opt.core.problem import DeviationProblem, DeviationResult, ProblemError, wrap_angle
 
-__all__ = ["solve", "solve_reference", "warm_up", "Certificate", "Verification", "verify",
-           "blocked_mask", "inside_mask", "cut_angles", "merge_cuts", "PackedZones", "record",
-           "edge_ends", "RECORD_HEAD", "RECORD_ZONE", "RECORD_EDGE"]
+__all__ = ["solve", "solve_reference", "warm_up", "ExactResult", "Certificate", "Verification",
+           "verify", "blocked_mask", "inside_mask", "cut_angles", "merge_cuts", "PackedZones",
+           "record", "edge_ends", "RECORD_HEAD", "RECORD_ZONE", "RECORD_EDGE"]
 
 _TWO_PI = 2.0 * math.pi
 _PHI0 = np.zeros(1)
@@ -373,7 +373,8 @@ def solve(problem: DeviationProblem) -> DeviationResult:
     Runs the compiled kernel (:mod:`comet_opt.solvers.exact_numba`, extra ``[fast]``) when
     numba is installed, else :func:`solve_reference`; both give the same modes, zones and
     certificate, angles within 1e-12. The first call in a process loads the kernel (numba's
-    on-disk cache; :func:`warm_up` does it ahead of time).
+    on-disk cache; :func:`warm_up` does it ahead of time). The compiled path returns an
+    :class:`ExactResult`, whose target and certificate are built when first read.
     """
     kernel = _KERNEL[0] if _KERNEL else _kernel()
     if kernel is None:
@@ -387,21 +388,71 @@ def solve(problem: DeviationProblem) -> DeviationResult:
     except AttributeError:
         buf = _LOCAL.scratch = np.empty(_SCRATCH_SIZE)
     mode, phi, zone, n, tx, ty, obj = kernel(rec, buf)
-    # positional arguments: the dataclass' keyword path costs a fifth of a small solve
+    # attribute stores on a bare instance: the dataclass' __init__ (twelve fields, a fresh
+    # extras dict) and the target array and certificate, built here, cost a third of a solve
+    res = _new(ExactResult)
+    res.mode = _MODE_NAMES[mode]
+    res._kernel_out = (problem, n, tx, ty)
     if mode == 3:
-        return DeviationResult("infeasible", None, None, None, None, Certificate(problem, None, n),
-                               "exact", "infeasible", _clock() - t0)
-    target = _empty(2)
-    target[0] = tx
-    target[1] = ty
-    return DeviationResult(_MODE_NAMES[mode], phi, target, None if zone < 0 else zone, obj,
-                           Certificate(problem, None, n if mode else None), "exact", "optimal",
-                           _clock() - t0)
+        res.phi = res.zone = res.objective = None
+        res.status = "infeasible"
+    else:
+        res.phi = phi
+        res.zone = None if zone < 0 else zone
+        res.objective = obj
+    res.solve_time = _clock() - t0
+    return res
+
+
+class _on_first_read:
+    """A field computed by ``build(instance)`` on its first read and stored on the instance,
+    whose own value then shadows this descriptor (``functools.cached_property`` without its
+    lock, which Python 3.11 takes on every first read: 1 us)."""
+
+    def __init__(self, build):
+        self.build = build
+        self.name = build.__name__
+        self.__doc__ = build.__doc__
+
+    def __get__(self, obj, cls=None):
+        if obj is None:
+            return self
+        value = obj.__dict__[self.name] = self.build(obj)
+        return value
+
+
+class ExactResult(DeviationResult):
+    """:func:`solve`'s answer: a :class:`~comet_opt.core.problem.DeviationResult` whose
+    ``target`` and ``certificate`` (and ``extras``) are built on first read from what the
+    kernel returned. A planner reads ``mode`` and ``phi`` only and does not pay for them;
+    reading gives what the eager result held (a new float64 array, a :class:`Certificate`
+    that recomputes its cuts with the kernel). Setting any field works as on the base class.
+    """
+
+    @_on_first_read
+    def target(self) -> np.ndarray | None:
+        if self.phi is None:
+            return None
+        _, _, tx, ty = self._kernel_out
+        target = _empty(2)
+        target[0] = tx
+        target[1] = ty
+        return target
+
+    @_on_first_read
+    def certificate(self) -> Certificate:
+        problem, n, _, _ = self._kernel_out
+        return Certificate(problem, None, n if self.mode != "free" else None)
+
+    @_on_first_read
+    def extras(self) -> dict:
+        return {}
 
 
 _MODE_NAMES = ("free", "avoid", "fallback", "infeasible")
 _KERNEL: list = []
 _clock = time.perf_counter
+_new = object.__new__
 _empty = np.empty
 #: The compiled kernel's scratch, one buffer per thread reused between calls; sized for the
 #: command line's input limits (1,000 zones, 5,000 edges; pages are touched only as far as a

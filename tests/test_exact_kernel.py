@@ -198,6 +198,49 @@ def test_lazy_certificate_has_the_kernels_cuts():
                            rtol=0, atol=1e-12)
 
 
+def test_result_fields_read_on_demand_are_the_eager_results():
+    """:func:`exact.solve` builds ``target``, ``certificate`` and ``extras`` on first read:
+    each read gives what the eager reference result holds (a fresh float64 target of its own,
+    ``None`` fields when infeasible), a field set before its first read keeps the set value,
+    and ``dataclasses.replace``, ``==``, ``repr`` and pickling see every field."""
+    import dataclasses
+    import pickle
+
+    from comet_opt.core.problem import DeviationResult
+
+    rng = np.random.default_rng(14)
+    modes = set()
+    for _ in range(300):
+        p = random_problem(rng)
+        res, ref = exact.solve(p), exact.solve_reference(p)
+        modes.add(res.mode)
+        assert isinstance(res, DeviationResult) and res.solver == "exact"
+        assert (res.mode, res.zone, res.status) == (ref.mode, ref.zone, ref.status)
+        if ref.phi is None:
+            assert res.phi is res.target is res.objective is None
+        else:
+            assert res.phi == pytest.approx(ref.phi, abs=1e-12)
+            assert res.objective == pytest.approx(ref.objective, abs=1e-9)
+            assert res.target.dtype == np.float64 and res.target.shape == (2,)
+            assert np.allclose(res.target, ref.target, rtol=0, atol=1e-9)
+            again = exact.solve(p).target
+            again[0] += 1.0                                  # each result owns its target
+            assert not np.array_equal(again, res.target)
+        assert res.extras == {} and res.extras is res.extras
+        assert isinstance(res.certificate, exact.Certificate)
+        assert res.certificate is res.certificate and res.certificate.problem is p
+        copy = pickle.loads(pickle.dumps(res))
+        assert repr(copy) == repr(res)
+        moved = dataclasses.replace(res, phi=1.0)
+        assert moved.phi == 1.0 and moved.mode == res.mode and moved.certificate is res.certificate
+    assert {"free", "avoid", "fallback", "infeasible"} <= modes
+    p = random_problem(np.random.default_rng(15))
+    res = exact.solve(p)
+    res.target = None
+    res.extras = {"note": 1}
+    assert res.target is None and res.extras == {"note": 1}
+
+
 def test_fallback_order_is_a_stable_sort():
     """The fallback candidates are ordered in place (insertion sort up to 32, argsort beyond):
     ascending cohesion, ties lower row first, as ``np.argsort(kind="mergesort")``."""
