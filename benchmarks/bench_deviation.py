@@ -7,6 +7,8 @@ noisy and CPUs differ). Problems are inflated random crowds' PFZs (octagon-infla
 both modes), the realistic mix of issue 15. Rows (us per solve: median and p90):
 
 * ``exact``: :func:`comet_opt.solvers.exact.solve`, the compiled kernel (problem record built);
+* ``exact-read``: the same, then its ``target`` and ``certificate`` read (they are built on
+  first read; a planner reads ``mode`` and ``phi`` only, a checker reads these too);
 * ``exact-kernel``: the compiled one-problem kernel alone on the record (what ``exact`` costs
   without building the Python result: the wrapper's share is ``exact`` minus this);
 * ``exact-cold``: the same on a problem solved for the first time (its record built in the
@@ -26,16 +28,17 @@ both modes), the realistic mix of issue 15. Rows (us per solve: median and p90):
   ``batched-kernel-Nt`` the kernel alone on
   a packed batch. Problems per second; ``vs scalar`` against ``exact`` in a loop (one core).
 
-The exact, exact-kernel, exact-cold, exact-numpy and daqp-qp rows are timed in turns (each
-repeat runs every solver over all problems, the order rotating), so that load swings on a
-shared machine hit all of them alike.
+The exact, exact-read, exact-kernel, exact-cold, exact-numpy and daqp-qp rows are timed in
+turns (each repeat runs every solver over all problems, the order rotating), so that load
+swings on a shared machine hit all of them alike.
 
 ``--agreement N`` solves N random problems (crowds, random polygons, far coordinates, both
 modes) with the kernel, the batched path and the numpy reference and counts disagreements
 (modes, zones, angles beyond 1e-12). ``--prop1 N`` times ``comet-opt prop1 --random N`` and
 extrapolates to a million scenes. The ``targets`` of issue 15 are printed with their values
-(on ``exact``; the ``exact_kernel_*`` lines put the same bounds on the entry point alone,
-which returns a plain tuple as ``daqp.solve`` does: the Python result is the difference).
+(on ``exact``), and beside them, as ``information``, the first ratio on ``exact-read`` and
+both on the entry point alone (``exact_kernel_*``), which returns a plain tuple as
+``daqp.solve`` does: the Python result is the difference.
 
     python benchmarks/bench_deviation.py [--json] [--out FILE.json] [--problems N]
         [--repeats N] [--batch N] [--threads N] [--agreement N] [--prop1 N]
@@ -99,6 +102,12 @@ def fresh(p):
     """The same problem as a new object: no cached record (zones keep their edge rows)."""
     return DeviationProblem(p.position, p.velocity, p.goal, p.horizon, p.zones, p.constraint,
                             p.fallback_max_cohesion)
+
+
+def read(problem):
+    """:func:`solve`, then the result's fields that are built on first read."""
+    res = solve(problem)
+    return res.target, res.certificate
 
 
 def brute_force(problem, grid=GRID_PHI):
@@ -268,8 +277,8 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(0)
     kernel = exact._KERNEL[0]                         # the entry point exact.solve calls
     scratch = np.empty(exact._SCRATCH_SIZE)
-    rows, pool = [], {name: [] for name in ("exact", "exact-kernel", "exact-cold", "exact-numpy",
-                                            "daqp-qp")}
+    rows, pool = [], {name: [] for name in ("exact", "exact-read", "exact-kernel", "exact-cold",
+                                            "exact-numpy", "daqp-qp")}
     by_zones: dict[int, list] = {n: [] for n in ZONES}
     scalar_mean, exact_ts, kernel_ts = {}, {}, {}
     for constraint in ("endpoint", "path"):
@@ -282,6 +291,7 @@ def main(argv=None) -> int:
             qps = {id(p): daqp_qp(p) for p in probs}
             timed = time_interleaved({
                 "exact": (solve, lambda p: p),
+                "exact-read": (read, lambda p: p),
                 "exact-kernel": (lambda a: kernel(*a), lambda p: (record(p), scratch)),
                 "exact-cold": (solve, fresh),
                 "exact-numpy": (solve_reference, lambda p: p),
@@ -347,18 +357,12 @@ def main(argv=None) -> int:
     ten_kernel = np.concatenate([kernel_ts[(c, 10)] for c in ("endpoint", "path")])
     med_mix = float(np.median(mix["exact"]))
     med_daqp = float(np.median(mix["daqp-qp"]))
-    # the issue's targets on exact.solve (the DeviationResult with its certificate), and the
-    # same bounds on the compiled entry point alone, which returns a plain tuple as
-    # daqp.solve does (informative: the Python result is the difference)
+    # the issue's targets on exact.solve (its result, whose target and certificate are built
+    # on first read)
     targets = {
         "exact_over_daqp_mix": {"value": round(med_mix / med_daqp, 3), "target": "<= 0.5"},
         "exact_median_10_zones_us": {"value": round(float(np.median(ten)), 2),
                                      "target": "<= 5"},
-        "exact_kernel_over_daqp_mix": {
-            "value": round(float(np.median(mix["exact-kernel"])) / med_daqp, 3),
-            "target": "<= 0.5"},
-        "exact_kernel_median_10_zones_us": {"value": round(float(np.median(ten_kernel)), 2),
-                                            "target": "<= 5"},
         "batched_1t_over_scalar_mix": {"value": round(mix_e2e_1 / mix_scalar, 1),
                                        "target": ">= 20"},
         "batched_1t_over_numpy_scalar_mix": {"value": round(mix_e2e_1 / mix_numpy, 1),
@@ -367,6 +371,15 @@ def main(argv=None) -> int:
                                                   "target": ">= 1000000"},
         f"batched_{args.threads}t_10_zones_per_s": {"value": rate(10, args.threads),
                                                     "target": ">= 200000"},
+    }
+    # information beside them: the same ratio with the target and certificate read, and
+    # with the compiled entry point alone, which returns a plain tuple as daqp.solve does
+    # (the Python result is the difference)
+    information = {
+        "exact_read_over_daqp_mix": round(float(np.median(mix["exact-read"])) / med_daqp, 3),
+        "exact_kernel_over_daqp_mix": round(float(np.median(mix["exact-kernel"])) / med_daqp,
+                                            3),
+        "exact_kernel_median_10_zones_us": round(float(np.median(ten_kernel)), 2),
     }
     for t in targets.values():
         op, bound = t["target"].split()
@@ -389,7 +402,8 @@ def main(argv=None) -> int:
             "cpus": os.cpu_count(), "load_avg": [round(x, 2) for x in os.getloadavg()],
             "threads": args.threads, "warm_up_s": round(t_warm, 3),
             "problems_per_config": args.problems, "batch": args.batch}
-    result = {"meta": meta, "rows": rows, "batched": brows, "targets": targets, **extra}
+    result = {"meta": meta, "rows": rows, "batched": brows, "targets": targets,
+              "information": information, **extra}
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=1))
     if args.json:
@@ -413,6 +427,9 @@ def main(argv=None) -> int:
     for k, t in targets.items():
         verdict = "holds" if t["holds"] else "MISSED"
         print(f"  {k:<32}{t['value']!s:>12}  {t['target']:<12}{verdict}")
+    print("information (no target)")
+    for k, v in information.items():
+        print(f"  {k:<32}{v!s:>12}")
     if "agreement" in extra:
         print(f"\nagreement with the numpy reference: {extra['agreement']}")
     return 0

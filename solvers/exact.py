@@ -417,7 +417,8 @@ class _on_first_read:
     def __get__(self, obj, cls=None):
         if obj is None:
             return self
-        value = obj.__dict__[self.name] = self.build(obj)
+        value = self.build(obj)
+        setattr(obj, self.name, value)   # not obj.__dict__: that would build the instance dict
         return value
 
 
