@@ -392,7 +392,7 @@ def solve(problem: DeviationProblem) -> DeviationResult:
     # extras dict) and the target array and certificate, built here, cost a third of a solve
     res = _new(ExactResult)
     res.mode = _MODE_NAMES[mode]
-    res._kernel_out = (problem, n, tx, ty)
+    res._kernel_out = (problem, mode, n, tx, ty)      # what the lazy fields are built from
     if mode == 3:
         res.phi = res.zone = res.objective = None
         res.status = "infeasible"
@@ -427,14 +427,15 @@ class ExactResult(DeviationResult):
     ``target`` and ``certificate`` (and ``extras``) are built on first read from what the
     kernel returned. A planner reads ``mode`` and ``phi`` only and does not pay for them;
     reading gives what the eager result held (a new float64 array, a :class:`Certificate`
-    that recomputes its cuts with the kernel). Setting any field works as on the base class.
+    that recomputes its cuts with the kernel), built from the kernel's own outputs, so a field
+    changed before does not alter them. Setting any field works as on the base class.
     """
 
     @_on_first_read
     def target(self) -> np.ndarray | None:
-        if self.phi is None:
+        _, mode, _, tx, ty = self._kernel_out
+        if mode == 3:
             return None
-        _, _, tx, ty = self._kernel_out
         target = _empty(2)
         target[0] = tx
         target[1] = ty
@@ -442,8 +443,8 @@ class ExactResult(DeviationResult):
 
     @_on_first_read
     def certificate(self) -> Certificate:
-        problem, n, _, _ = self._kernel_out
-        return Certificate(problem, None, n if self.mode != "free" else None)
+        problem, mode, n, _, _ = self._kernel_out
+        return Certificate(problem, None, n if mode else None)
 
     @_on_first_read
     def extras(self) -> dict:

@@ -234,11 +234,15 @@ def test_result_fields_read_on_demand_are_the_eager_results():
         moved = dataclasses.replace(res, phi=1.0)
         assert moved.phi == 1.0 and moved.mode == res.mode and moved.certificate is res.certificate
     assert {"free", "avoid", "fallback", "infeasible"} <= modes
-    p = random_problem(np.random.default_rng(15))
-    res = exact.solve(p)
+    rng = np.random.default_rng(15)
+    p = next(q for q in iter(lambda: random_problem(rng), None) if exact.solve(q).mode == "avoid")
+    res, ref = exact.solve(p), exact.solve(p)
     res.target = None
     res.extras = {"note": 1}
     assert res.target is None and res.extras == {"note": 1}
+    ref.phi, ref.mode = None, "free"                 # the lazy fields are the kernel's
+    assert np.array_equal(ref.target, exact.solve(p).target)
+    assert ref.certificate.n_cuts == exact.solve(p).certificate.n_cuts is not None
 
 
 def test_fallback_order_is_a_stable_sort():
